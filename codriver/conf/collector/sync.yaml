@@ -1,0 +1,7 @@
+# One torchrl Collector stepping the batched env in this process: B envs x T steps per batch.
+defaults:
+  - collector
+  - _self_
+kind: sync
+num_envs: 512
+steps_per_env: 32

@@ -1,0 +1,8 @@
+# Lane-change paper (003) Sec. 2: separate actor and critic MLPs 500-300-100, tanh.
+defaults:
+  - network
+  - _self_
+shared: []
+actor: [500, 300, 100]
+critic: [500, 300, 100]
+activation: tanh

@@ -1,0 +1,155 @@
+"""Policy and value networks built from config (``codriver/conf/network/*.yaml``).
+
+``NetworkSpec`` holds layer sizes and the activation; its methods build TorchRL modules:
+
+- ``ppo_actor_critic``: a ``ProbabilisticActor`` with a ``TanhNormal`` head (loc from the MLP, a
+  state-independent learnable log-std) and a ``ValueOperator`` critic. With ``shared`` layers both
+  heads sit on one trunk (race paper 004: 300-600-600 shared, one more 600 layer for the value).
+- ``td3_actor`` / ``qvalue``: a deterministic actor squashed by ``TanhModule`` into the action box,
+  and a Q(s, a) ``ValueOperator``. A ``shared`` trunk has no meaning between an actor and a Q-net
+  with different inputs, so for TD3 the ``shared`` sizes become the first layers of each.
+
+All modules take the *unbatched* action spec (``env.action_spec_unbatched``): a batched spec
+makes TorchRL's losses and heads store per-env bounds (torchrl.md, pitfall 5).
+Initialisation follows Stable-Baselines3, which the race paper used: orthogonal weights with gain
+sqrt(2) in hidden layers (1 for tanh), ``actor_out_gain`` (0.01) on the action mean and 1 on values.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.envs import ExplorationType
+from torchrl.modules import MLP, ActorValueOperator, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
+
+from codriver.keys import ACTION, OBSERVATION
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {
+    "tanh": nn.Tanh,
+    "relu": nn.ReLU,
+    "elu": nn.ELU,
+    "gelu": nn.GELU,
+    "silu": nn.SiLU,
+    "leaky_relu": nn.LeakyReLU,
+}
+HIDDEN = "hidden"
+"""Key of the shared trunk's output when ``shared`` layers exist."""
+
+
+def _check_sizes(name: str, sizes: list[int]) -> list[int]:
+    sizes = list(sizes)
+    bad = [s for s in sizes if not isinstance(s, int) or s <= 0]
+    if bad:
+        raise ValueError(f"network.{name}: layer sizes must be positive integers, got {sizes}")
+    return sizes
+
+
+def _orthogonal_(module: nn.Module, hidden_gain: float, out_gain: float) -> None:
+    """Orthogonal init (Stable-Baselines3 style): ``hidden_gain`` inside, ``out_gain`` on the last layer."""
+    linears = [m for m in module.modules() if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        nn.init.orthogonal_(layer.weight, gain=out_gain if i == len(linears) - 1 else hidden_gain)
+        nn.init.zeros_(layer.bias)
+
+
+@dataclass
+class NetworkSpec:
+    """MLP sizes and activation for every algorithm family.
+
+    shared: layers common to actor and critic (PPO); actor / critic: layers of each head.
+    """
+
+    shared: list[int] = field(default_factory=list)
+    actor: list[int] = field(default_factory=lambda: [256, 256])
+    critic: list[int] = field(default_factory=lambda: [256, 256])
+    activation: str = "tanh"
+    orthogonal_init: bool = True
+    actor_out_gain: float = 0.01
+    log_std_init: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"network.activation: unknown {self.activation!r}; choose one of {sorted(ACTIVATIONS)}")
+        self.shared = _check_sizes("shared", self.shared)
+        self.actor = _check_sizes("actor", self.actor)
+        self.critic = _check_sizes("critic", self.critic)
+
+    @property
+    def _act(self) -> type[nn.Module]:
+        return ACTIVATIONS[self.activation]
+
+    @property
+    def _hidden_gain(self) -> float:
+        return 1.0 if self.activation == "tanh" else math.sqrt(2.0)
+
+    def mlp(self, in_features: int, out_features: int, cells: list[int], out_gain: float,
+            activate_last_layer: bool = False) -> nn.Module:
+        """An MLP ``in_features -> cells -> out_features`` with this spec's activation and init."""
+        net = MLP(in_features=in_features, out_features=out_features, num_cells=list(cells),
+                  activation_class=self._act, activate_last_layer=activate_last_layer)
+        if self.orthogonal_init:
+            _orthogonal_(net, self._hidden_gain, self._hidden_gain if activate_last_layer else out_gain)
+        return net
+
+    # ---------------------------------------------------------------- PPO (on-policy)
+    def ppo_actor_critic(self, obs_dim: int, action_spec: Bounded) -> tuple[ProbabilisticActor, TensorDictModule]:
+        """TanhNormal actor and state-value critic on ``OBSERVATION`` (shared trunk if ``shared``)."""
+        action_spec = _unbatched_bounded(action_spec)
+        act_dim = action_spec.shape[-1]
+        if self.shared:
+            trunk = TensorDictModule(
+                self.mlp(obs_dim, self.shared[-1], self.shared[:-1], self._hidden_gain, activate_last_layer=True),
+                in_keys=[OBSERVATION], out_keys=[HIDDEN])
+            head_in, in_key = self.shared[-1], HIDDEN
+        else:
+            trunk, head_in, in_key = None, obs_dim, OBSERVATION
+        loc_scale = TensorDictModule(
+            nn.Sequential(self.mlp(head_in, act_dim, self.actor, self.actor_out_gain),
+                          AddStateIndependentNormalScale(act_dim, init_value=self.log_std_init)),
+            in_keys=[in_key], out_keys=["loc", "scale"])
+        policy = ProbabilisticActor(
+            loc_scale, in_keys=["loc", "scale"], out_keys=[ACTION], spec=action_spec,
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+            return_log_prob=True, default_interaction_type=ExplorationType.RANDOM)
+        value = ValueOperator(self.mlp(head_in, 1, self.critic, 1.0), in_keys=[in_key])
+        if trunk is None:
+            return policy, value
+        joint = ActorValueOperator(trunk, policy, value)
+        return joint.get_policy_operator(), joint.get_value_operator()
+
+    # ---------------------------------------------------------------- TD3 (off-policy)
+    def td3_actor(self, obs_dim: int, action_spec: Bounded) -> TensorDictSequential:
+        """Deterministic actor ``obs -> tanh-squashed action`` in the spec's box."""
+        action_spec = _unbatched_bounded(action_spec)
+        return TensorDictSequential(
+            TensorDictModule(self.mlp(obs_dim, action_spec.shape[-1], self.shared + self.actor, self.actor_out_gain),
+                             in_keys=[OBSERVATION], out_keys=["param"]),
+            TanhModule(in_keys=["param"], out_keys=[ACTION], spec=action_spec))
+
+    def qvalue(self, obs_dim: int, action_dim: int) -> ValueOperator:
+        """Q(s, a) on ``OBSERVATION`` and ``ACTION``, written to ``state_action_value``."""
+        return ValueOperator(_ConcatMLP(self.mlp(obs_dim + action_dim, 1, self.shared + self.critic, 1.0)),
+                             in_keys=[OBSERVATION, ACTION])
+
+
+class _ConcatMLP(nn.Module):
+    """Runs ``net(cat(inputs))`` so a ValueOperator can feed it several keys."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat(inputs, dim=-1))
+
+
+def _unbatched_bounded(spec: Bounded) -> Bounded:
+    if spec.ndim != 1 or not isinstance(spec, Bounded):
+        raise ValueError(f"expected the unbatched Bounded action spec (shape [A]), got {type(spec).__name__} "
+                         f"of shape {tuple(spec.shape)}; pass env.action_spec_unbatched")
+    return spec
