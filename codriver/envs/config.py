@@ -1,0 +1,149 @@
+"""Scenario configs: plain dataclasses of primitives (also the Hydra schemas of ``conf/env``).
+
+Every field is an override of ``make_env(scenario, **overrides)``; an unknown name raises.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Dict, List, Optional
+
+ACTION_LAYOUTS = {
+    "throttle_brake": ("steer", "throttle_brake"),
+    "accelerate_brake": ("steer", "accelerate", "brake"),
+}
+"""Action columns per layout (DESIGN.md, "Actions"): steer in [-1, 1] (positive left), then either
+throttle_brake in [-1, 1] (race default) or the thesis' accelerate in [0, 1] + brake in [0, 1]."""
+ACTION_BOUNDS = {"steer": (-1.0, 1.0), "throttle_brake": (-1.0, 1.0), "accelerate": (0.0, 1.0),
+                 "brake": (0.0, 1.0)}
+
+
+@dataclass
+class ScenarioConfig:
+    """Fields shared by every scenario."""
+
+    vehicle: str = "race_car"
+    """Vehicle preset: "race_car" or "road_car" (codriver.envs.vehicle)."""
+    vehicle_params: Dict[str, float] = field(default_factory=dict)
+    """Overrides of preset fields, e.g. {"mass_kg": 1200.0}."""
+    action_layout: str = "throttle_brake"
+    """"throttle_brake" (steer, throttle_brake) or "accelerate_brake" (steer, accelerate, brake)."""
+    dt_s: float = 0.05
+    """Control period, s (20 Hz; race paper Table A.3)."""
+    substeps: int = 5
+    """Physics substeps per control step."""
+    lidar_rays: int = 17
+    """Lidar rays against the road edges (race paper Table A.4: 17); 0 turns the lidar off."""
+    lidar_fov_deg: float = 180.0
+    lidar_range_m: float = 100.0
+    lidar_scale_m: float = 300.0
+    """Lidar ranges are divided by this in the observation (race paper Table A.4: 300)."""
+    lidar_back_m: float = 16.0
+    """The lidar tests edge segments from this far behind the car's road index ..."""
+    lidar_ahead_m: float = 0.0
+    """... to this far ahead (0: lidar_range_m). Hits beyond the window are not seen."""
+    frenet_window: int = 8
+    """Vertices searched either side of the last road index by the Frenet projection."""
+    road_bank_size: int = 64
+    """Procedural roads in the bank (each reset draws one)."""
+    road_bank_seed: int = 0
+    heldout: bool = False
+    """Draw roads from the held-out bank (a separate seed) instead of the training bank."""
+    max_time_s: float = 300.0
+    """Episode time limit, s (truncated)."""
+    start_speed_mps: float = 0.0
+    reward_weights: Dict[str, float] = field(default_factory=dict)
+    """Weights of the named reward terms; names not given keep their defaults."""
+    compile: bool = False
+    """torch.compile the pure step and reset functions."""
+
+
+@dataclass
+class RaceConfig(ScenarioConfig):
+    """Race scenario (race paper 004): a closed track, laps, progress reward."""
+
+    track: Optional[str] = "oval"
+    """Built-in track name or path of a track CSV; None drives the procedural circuit bank."""
+    laps: int = 1
+    """Lap goal: the episode finishes (truncated, finish reward) after this many laps."""
+    sectors: int = 3
+    random_start: bool = False
+    """Start at a uniformly random point of the lap instead of the start line."""
+    off_track_limit: float = 1.2
+    backwards_speed_mps: float = 0.5
+    low_progress_steps: int = 500
+    action_penalty_scale: float = 15.0
+    """p_sc of eq. (9) (Table A.2)."""
+    action_penalty_bound: float = 1.2
+    """p_bnd of eq. (9) (Table A.2)."""
+
+
+@dataclass
+class TorConfig(ScenarioConfig):
+    """Take-over scenario (thesis 002): an open road, the autopilot, then a take-over request."""
+
+    vehicle: str = "road_car"
+    action_layout: str = "accelerate_brake"
+    lidar_rays: int = 0
+    probe_distances_m: List[float] = field(default_factory=lambda: [5.0, 10.0, 20.0, 35.0])
+    probe_angles_deg: List[float] = field(default_factory=lambda: [-60.0, -30.0, 0.0, 30.0, 60.0])
+    """Road probes (the thesis' 20 ray casts): every distance x every angle."""
+    start_speed_mps: float = 13.0
+    max_time_s: float = 120.0
+    tor_min_fraction: float = 0.2
+    tor_max_fraction: float = 0.6
+    """The take-over request fires at a uniformly random fraction of the road length in this range."""
+    reaction_threshold: float = 0.1
+    """A control input counts as the reaction once |input| exceeds this."""
+    off_road_limit: float = 1.0
+    """Off the road (terminated) when |track position| exceeds this."""
+    end_margin_m: float = 2.0
+    """The segment end is reached this far before its last vertex."""
+    autopilot_speed_min_mps: float = 12.0
+    autopilot_speed_max_mps: float = 14.0
+    autopilot_lookahead_m: float = 10.0
+
+
+CONFIGS = {"race": RaceConfig, "tor": TorConfig}
+
+
+def build_config(scenario: str, **overrides) -> ScenarioConfig:
+    """The scenario's config with ``overrides``; an unknown scenario or field raises naming it."""
+    if scenario not in CONFIGS:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of {sorted(CONFIGS)}")
+    cls = CONFIGS[scenario]
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; known fields: {sorted(known)}")
+    cfg = cls(**overrides)
+    validate_config(cfg)
+    return cfg
+
+
+def validate_config(cfg: ScenarioConfig) -> None:
+    """Raise ValueError naming the field of an out-of-range value."""
+    if cfg.action_layout not in ACTION_LAYOUTS:
+        raise ValueError(f"action_layout must be one of {sorted(ACTION_LAYOUTS)}, "
+                         f"got {cfg.action_layout!r}")
+    positive = ["dt_s", "lidar_range_m", "lidar_scale_m", "max_time_s"]
+    if isinstance(cfg, RaceConfig):
+        positive += ["action_penalty_scale"]
+    for name in positive:
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
+    for name in ["substeps", "frenet_window", "road_bank_size"]:
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"{name} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.lidar_rays < 0:
+        raise ValueError(f"lidar_rays must be >= 0, got {cfg.lidar_rays}")
+    if cfg.start_speed_mps < 0:
+        raise ValueError(f"start_speed_mps must be >= 0, got {cfg.start_speed_mps}")
+    if isinstance(cfg, RaceConfig) and (cfg.laps < 1 or cfg.sectors < 1):
+        raise ValueError(f"laps and sectors must be >= 1, got laps={cfg.laps}, sectors={cfg.sectors}")
+    if isinstance(cfg, TorConfig):
+        if not 0.0 <= cfg.tor_min_fraction <= cfg.tor_max_fraction <= 1.0:
+            raise ValueError("need 0 <= tor_min_fraction <= tor_max_fraction <= 1, got "
+                             f"{cfg.tor_min_fraction}, {cfg.tor_max_fraction}")
+        if cfg.autopilot_speed_min_mps > cfg.autopilot_speed_max_mps:
+            raise ValueError("autopilot_speed_min_mps must not exceed autopilot_speed_max_mps")

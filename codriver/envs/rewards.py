@@ -1,0 +1,86 @@
+"""Reward terms: named, unweighted, one [B] tensor each; the reward is their weighted sum.
+
+Race (race paper 004): progress (eq. 8), termination rewards (Table A.2), action penalty (eq. 9),
+combined as eq. (10) ``r = r_diff + r_ter - r_act``. Take-over (thesis 002, section 4.7): distance
+over lap time at the segment end, plus staying on the road.
+
+Every term is emitted under ("next", "reward_terms", name); its weight comes from the scenario
+config (``reward_weights``), so the sign lives in the weight: an event term is 1.0 on the step the
+event happens, and Table A.2's -10 is the weight of the "off_track" term.
+"""
+
+from __future__ import annotations
+
+import torch
+
+RACE_TERMS = ("progress", "finish", "off_track", "turning_back", "moving_backwards",
+              "low_progress", "action")
+RACE_WEIGHTS = {"progress": 1.0, "finish": 100.0, "off_track": -10.0, "turning_back": -10.0,
+                "moving_backwards": -10.0, "low_progress": -10.0, "action": -1.0}
+"""Race paper (004) Table A.2 values; "action" enters eq. (10) with a minus sign."""
+TOR_TERMS = ("finish_speed", "on_road", "off_road")
+TOR_WEIGHTS = {"finish_speed": 1.0, "on_road": 0.01, "off_road": -1.0}
+
+
+def progress_reward(s_delta_m: torch.Tensor) -> torch.Tensor:
+    """Race paper (004) eq. (8): r_diff = s_t - s_{t-1}, metres along the centre line this step.
+
+    Eq. (7) is this divided by the free reference speed v_ref minus the constant step time; scaling
+    it is the "progress" weight's job.
+    """
+    return s_delta_m
+
+
+def action_penalty(action: torch.Tensor, scale: float, bound: float) -> torch.Tensor:
+    """Race paper (004) eq. (9), r_act = (|a| / p_sc - p_bnd + 1)^2, summed over action dims, [B].
+
+    As printed the parabola is smallest at |a| = p_sc (p_bnd - 1), so it would reward large
+    actions over zero ones; its purpose ("promotes control inputs within the valid actuator range")
+    is a barrier, so the bracket is taken as a hinge, max(0, .): zero while |a| / p_sc <= p_bnd - 1
+    and quadratic beyond. ``action`` is the policy's raw action [B, A], before clipping to bounds.
+    """
+    excess = (action.abs() / scale - bound + 1.0).clamp_min(0.0)
+    return (excess * excess).sum(-1)
+
+
+def track_position(d_m: torch.Tensor, width_left_m: torch.Tensor,
+                   width_right_m: torch.Tensor) -> torch.Tensor:
+    """TORCS' trackPos: lateral offset over the half width on that side, 0 on the centre line, +1 at
+    the left edge, -1 at the right edge, [B]."""
+    return torch.where(d_m >= 0, d_m / width_left_m, d_m / width_right_m)
+
+
+def race_events(track_pos: torch.Tensor, heading_error_rad: torch.Tensor,
+                progress_rate_mps: torch.Tensor, steps: torch.Tensor, episode_return: torch.Tensor,
+                *, off_track_limit: float, backwards_speed_mps: float,
+                low_progress_steps: int) -> dict[str, torch.Tensor]:
+    """Race paper (004) Table A.2 termination events, bool [B] each:
+
+    - off_track: |track position| > ``off_track_limit`` (1.2),
+    - turning_back: the car points backwards along the centre line (|angle| > pi/2),
+    - moving_backwards: the car moves backwards along the centre line faster than
+      ``backwards_speed_mps`` (the table's "speed < 0", with a tolerance for a car at rest),
+    - low_progress: more than ``low_progress_steps`` steps (500) and a negative episode reward.
+    (The table's "damage" has no counterpart: the race scenario has no collisions.)
+    """
+    return {
+        "off_track": track_pos.abs() > off_track_limit,
+        "turning_back": torch.cos(heading_error_rad) < 0,
+        "moving_backwards": progress_rate_mps < -backwards_speed_mps,
+        "low_progress": (steps > low_progress_steps) & (episode_return < 0),
+    }
+
+
+def distance_over_time(distance_m: torch.Tensor, time_s: torch.Tensor,
+                       reached_end: torch.Tensor) -> torch.Tensor:
+    """Thesis (002) section 4.7, ``AddReward(distance / laptimes)`` when the car reaches the end of
+    the road segment: distance over the time it took, m/s, on the step it reaches the end, else 0."""
+    return torch.where(reached_end, distance_m / time_s.clamp_min(1e-6), 0.0)
+
+
+def weighted_sum(terms: dict[str, torch.Tensor], weights: dict[str, float]) -> torch.Tensor:
+    """The reward: sum of weight * term over the named terms, [B] (eq. (10) for the race)."""
+    total = torch.zeros_like(next(iter(terms.values())), dtype=torch.float32)
+    for name, value in terms.items():
+        total = total + weights[name] * value.to(torch.float32)
+    return total
