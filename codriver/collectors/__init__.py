@@ -1,1 +1,31 @@
-"""codriver.collectors."""
+"""codriver.collectors: human guidance, human sources and demonstrations (DESIGN.md "collectors/")."""
+
+from codriver.collectors.demonstrations import load_demonstrations, record_demonstrations, save_demonstrations
+from codriver.collectors.guidance import HumanGuidance, NeutralPolicy, mix_actions
+from codriver.collectors.humans import (
+    AnyTrigger,
+    DeviationTrigger,
+    HumanSource,
+    KeyboardHuman,
+    KeyboardWindow,
+    RecordedHuman,
+    SimulatedHuman,
+    StateTrigger,
+)
+
+__all__ = [
+    "AnyTrigger",
+    "DeviationTrigger",
+    "HumanGuidance",
+    "HumanSource",
+    "KeyboardHuman",
+    "KeyboardWindow",
+    "NeutralPolicy",
+    "RecordedHuman",
+    "SimulatedHuman",
+    "StateTrigger",
+    "load_demonstrations",
+    "mix_actions",
+    "record_demonstrations",
+    "save_demonstrations",
+]

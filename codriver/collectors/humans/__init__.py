@@ -1,0 +1,21 @@
+"""Human sources behind one interface: ``act(td) -> (action [B, A], intervene [B, 1])``, ``reset(mask)``."""
+
+from codriver.collectors.humans.base import Expert, HumanSource, compose_action
+from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, Rate
+from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
+from codriver.collectors.humans.simulated import AnyTrigger, DeviationTrigger, SimulatedHuman, StateTrigger
+
+__all__ = [
+    "AnyTrigger",
+    "DeviationTrigger",
+    "Expert",
+    "HumanSource",
+    "KeyboardHuman",
+    "KeyboardWindow",
+    "Rate",
+    "RecordedHuman",
+    "SimulatedHuman",
+    "StateTrigger",
+    "compose_action",
+    "split_episodes",
+]
