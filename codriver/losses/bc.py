@@ -105,6 +105,7 @@ class BCLoss(TorchRLBCLoss):
     tensor_keys: _AcceptedKeys
     out_keys = ["loss_bc", "bc_coefficient", "bc_loss_unweighted"]
 
+    # convert_to_functional's annotations (torchrl.md §9.7); the parent omits the target one and warns
     actor_network: TensorDictModule
     actor_network_params: TensorDictParams
     target_actor_network_params: TensorDictParams
