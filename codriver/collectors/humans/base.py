@@ -78,7 +78,8 @@ class HumanSource(abc.ABC):
             )
         batch_size = td.batch_size[0]
         if self.batch_size is None:
-            device = td.device if td.device is not None else next(iter(td.values(True, True))).device
+            leaves = td.values(include_nested=True, leaves_only=True)
+            device = td.device or next(iter(leaves), torch.empty(0)).device
             self._allocate(batch_size, device)
             self._reset(torch.ones(batch_size, dtype=torch.bool, device=self.device))
         elif batch_size != self.batch_size:
