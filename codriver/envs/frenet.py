@@ -49,8 +49,11 @@ def frenet_project(bank: RoadBank, road_idx: torch.Tensor, x_m: torch.Tensor, y_
       foot point being the vertex tangents interpolated linearly along the segment,
     - ``idx``: int64 index of the start vertex of the segment holding the foot point (pass it as the
       next step's ``last_idx``).
-    The nearest segment wins (the first one on ties); the sign of ``d_m`` is the side of the point
-    relative to the road heading at the foot point, so it is defined past a vertex too.
+    The nearest segment wins (the first one on ties). ``|d_m|`` is the distance to the centre line
+    and its sign the side relative to the road heading at the foot point (so it is defined past a
+    vertex too); before the start or past the end of an open road, where the foot point is the end
+    vertex, ``d_m`` is the offset along the end's left normal (the lateral offset from the centre
+    line extended straight on), and ``s_m`` stays 0 or the length.
     """
     idx = window_indices(bank, road_idx, last_idx, window)  # [B, W]
     xw, yw = _gather(bank.x_m, road_idx, idx), _gather(bank.y_m, road_idx, idx)
@@ -74,9 +77,13 @@ def frenet_project(bank: RoadBank, road_idx: torch.Tensor, x_m: torch.Tensor, y_
     tan0 = torch.take(bank.tangent_rad, road_idx * bank.tangent_rad.shape[-1] + i0)
     tan1 = torch.take(bank.tangent_rad, road_idx * bank.tangent_rad.shape[-1] + i1)
     road_heading = tan0 + t_j * _wrap(tan1 - tan0)
-    # The car sits at foot - (ex, ey); its side is the sign of that offset on the left normal.
-    side = torch.sign(pick(ex) * torch.sin(road_heading) - pick(ey) * torch.cos(road_heading))
-    d = side * pick(dist2).sqrt()
+    # The car sits at foot + (ex, ey); its side is the sign of that offset on the left normal.
+    ex_j, ey_j = pick(ex), pick(ey)
+    lateral = ey_j * torch.cos(road_heading) - ex_j * torch.sin(road_heading)
+    n = bank.n_points[road_idx]
+    past_open_end = ~bank.closed[road_idx] & (((i0 == 0) & (t_j <= 0.0))
+                                              | ((i1 == n - 1) & (t_j >= 1.0)) | (i0 == i1))
+    d = torch.where(past_open_end, lateral, torch.sign(lateral) * pick(dist2).sqrt())
     return s, d, _wrap(yaw_rad - road_heading), i0
 
 
