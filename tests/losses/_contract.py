@@ -210,6 +210,10 @@ class LossContract:
             own = {id(p) for p in loss.param_groups()[key]}
             zero_gradients(loss)
             forward_seeded(loss, batch)[key].backward()
+            non_finite = sorted(
+                n for n, p in loss.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()
+            )
+            assert not non_finite, f"{key} gives non-finite gradients to {non_finite}"
             touched = parameters_with_gradient(loss)
             assert touched, f"{key} puts a gradient on no parameter"
             foreign = sorted(name for pid, name in touched.items() if pid not in own)

@@ -3,82 +3,33 @@
 import pytest
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
-from torchrl.data import Bounded
-from torchrl.modules import MLP, TanhModule, ValueOperator
+from tensordict.nn import TensorDictModule
+from torchrl.modules import ValueOperator
 
 from codriver.keys import ACTION, DONE, NEXT, OBSERVATION, REWARD, TERMINATED, TRUNCATED
 from codriver.losses.td3 import TD3Loss
 
 from ._contract import LossContract
-
-OBS_DIM, ACT_DIM, BATCH = 3, 2, 16
-ACTION_SPEC = Bounded(-1.0, 1.0, shape=(ACT_DIM,))
-
-
-def make_actor(obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM, spec=ACTION_SPEC) -> TensorDictSequential:
-    """Deterministic tanh-squashed MLP actor, observation -> action."""
-    return TensorDictSequential(
-        TensorDictModule(MLP(in_features=obs_dim, out_features=act_dim, num_cells=[16]), [OBSERVATION], ["param"]),
-        TanhModule(["param"], [ACTION], spec=spec),
-    )
-
-
-def make_qvalue(obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM) -> ValueOperator:
-    return ValueOperator(MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=[16]), in_keys=[OBSERVATION, ACTION])
-
-
-def make_batch(batch_size: int = BATCH, obs_dim: int = OBS_DIM, act_dim: int = ACT_DIM) -> TensorDict:
-    """A random transition batch with the DESIGN.md keys (some terminated, some truncated)."""
-    terminated = torch.rand(batch_size, 1) < 0.25
-    truncated = ~terminated & (torch.rand(batch_size, 1) < 0.25)
-    return TensorDict(
-        {
-            OBSERVATION: torch.randn(batch_size, obs_dim),
-            ACTION: torch.rand(batch_size, act_dim) * 2 - 1,
-            NEXT: {
-                OBSERVATION: torch.randn(batch_size, obs_dim),
-                REWARD: torch.randn(batch_size, 1),
-                DONE: terminated | truncated,
-                TERMINATED: terminated,
-                TRUNCATED: truncated,
-            },
-        },
-        [batch_size],
-    )
-
+from ._toys import ACTION_SPEC, QUADRATIC_BANDIT, FixedLinear, make_actor, make_qvalue, make_transitions, updates_to_solve_bandit
 
 class TestTD3LossContract(LossContract):
     renamable_keys = ("reward", "terminated")  # TD(0) never reads "done": the contract would say so
 
     def make_loss_and_batch(self):
         torch.manual_seed(1)
-        return TD3Loss(make_actor(), make_qvalue(), action_spec=ACTION_SPEC), make_batch()
+        return TD3Loss(make_actor(), make_qvalue(), action_spec=ACTION_SPEC), make_transitions()
 
     def written_keys(self, loss):
         return (loss.tensor_keys.priority,)
-
-
-class _Linear(nn.Module):
-    """y = x @ w + b with fixed weights: a network whose outputs a test can compute by hand."""
-
-    def __init__(self, weight: list[list[float]], bias: list[float]):
-        super().__init__()
-        self.weight = nn.Parameter(torch.tensor(weight))
-        self.bias = nn.Parameter(torch.tensor(bias))
-
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return torch.cat(inputs, -1) @ self.weight + self.bias
 
 
 def test_target_bootstraps_on_truncated_not_on_terminated():
     """Hug-DRL (000) eq. (4): z = r + gamma * (1 - terminated) * min_k Q'_k(s', pi'(s') + noise)."""
     gamma = 0.9
     # actor a = 0.5 * s (1-D, inside the bounds); critics Q1 = s + a + 1, Q2 = 2 s + a
-    actor = TensorDictModule(_Linear([[0.5]], [0.0]), [OBSERVATION], [ACTION])
-    q1 = ValueOperator(_Linear([[1.0], [1.0]], [1.0]), in_keys=[OBSERVATION, ACTION])
-    q2 = ValueOperator(_Linear([[2.0], [1.0]], [0.0]), in_keys=[OBSERVATION, ACTION])
+    actor = TensorDictModule(FixedLinear([[0.5]], [0.0]), [OBSERVATION], [ACTION])
+    q1 = ValueOperator(FixedLinear([[1.0], [1.0]], [1.0]), in_keys=[OBSERVATION, ACTION])
+    q2 = ValueOperator(FixedLinear([[2.0], [1.0]], [0.0]), in_keys=[OBSERVATION, ACTION])
     loss = TD3Loss(actor, [q1, q2], bounds=(-1.0, 1.0), policy_noise=0.0, gamma=gamma)
     batch = TensorDict(
         {
@@ -106,8 +57,8 @@ def test_target_bootstraps_on_truncated_not_on_terminated():
 
 def test_target_policy_noise_is_clipped_and_action_bounded():
     """Hug-DRL (000) eq. (3): the target action is clip(pi'(s') + clip(eps, -c, c), low, high)."""
-    actor = TensorDictModule(_Linear([[0.0]], [0.9]), [OBSERVATION], [ACTION])  # pi'(s') = 0.9
-    q = ValueOperator(_Linear([[0.0], [1.0]], [0.0]), in_keys=[OBSERVATION, ACTION])  # Q = a
+    actor = TensorDictModule(FixedLinear([[0.0]], [0.9]), [OBSERVATION], [ACTION])  # pi'(s') = 0.9
+    q = ValueOperator(FixedLinear([[0.0], [1.0]], [0.0]), in_keys=[OBSERVATION, ACTION])  # Q = a
     loss = TD3Loss(actor, [q, q], bounds=(-1.0, 1.0), policy_noise=10.0, noise_clip=0.3, gamma=1.0)
     n = 256
     batch = TensorDict(
@@ -151,3 +102,13 @@ def test_delayed_actor_updates_and_soft_target_updates():
 def test_bad_arguments_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TD3Loss(make_actor(), make_qvalue(), action_spec=ACTION_SPEC, **kwargs)
+
+
+@pytest.mark.slow
+def test_td3_solves_the_one_step_bandit():
+    """r = -(a - 0.8 s_0)^2: the greedy policy reaches a mean error < 0.05 within 1500 updates."""
+
+    def make(actor, critic):
+        return TD3Loss(actor, critic, bounds=(-1.0, 1.0))
+
+    assert updates_to_solve_bandit(make, QUADRATIC_BANDIT, seed=0, human_fraction=0.0) <= 1500
