@@ -1,0 +1,119 @@
+"""Statistics against textbook values (R outputs of classic data sets) and closed forms."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from codriver.eval.statistics import (bootstrap_ci, cohens_d, mcnemar_from_counts, mcnemar_test, one_way_anova,
+                                      paired_d_z, paired_t_test, two_proportion_z_test, welch_anova, welch_t_test)
+
+# Student's sleep data (Cushny & Peebles 1905; R `sleep`): extra hours of sleep under two drugs.
+SLEEP_1 = [0.7, -1.6, -0.2, -1.2, -0.1, 3.4, 3.7, 0.8, 0.0, 2.0]
+SLEEP_2 = [1.9, 0.8, 1.1, 0.1, -0.1, 4.4, 5.5, 1.6, 4.6, 3.4]
+
+
+def test_paired_t_test_matches_r_on_the_sleep_data():
+    # R: t.test(extra ~ group, data = sleep, paired = TRUE)
+    #    t = -4.0621, df = 9, p-value = 0.002833, 95 % CI -2.4598858 -0.7001142, mean diff -1.58
+    r = paired_t_test(SLEEP_1, SLEEP_2)
+    assert r.statistic == pytest.approx(-4.0621, abs=1e-4) and r.df == 9
+    assert r.p_value == pytest.approx(0.002833, abs=1e-6)
+    assert (r.ci_low, r.ci_high) == pytest.approx((-2.4598858, -0.7001142), abs=1e-7)
+    assert r.mean_difference == pytest.approx(-1.58)
+    d = np.subtract(SLEEP_1, SLEEP_2)
+    assert r.effect_size == pytest.approx(-1.58 / d.std(ddof=1)) and r.effect_name == "d_z"
+    assert r.effect_size == pytest.approx(r.statistic / math.sqrt(10))  # t = d_z sqrt(n)
+    assert paired_t_test(SLEEP_1, SLEEP_2, alternative="less").p_value == pytest.approx(0.002833 / 2, abs=1e-6)
+
+
+def test_welch_t_test_matches_r_on_the_sleep_data():
+    # R: t.test(extra ~ group, data = sleep)   (Welch by default)
+    #    t = -1.8608, df = 17.776, p-value = 0.07939, 95 % CI -3.3654832 0.2054832
+    r = welch_t_test(SLEEP_1, SLEEP_2)
+    assert r.statistic == pytest.approx(-1.8608, abs=1e-4)
+    assert r.df == pytest.approx(17.776, abs=1e-3)
+    assert r.p_value == pytest.approx(0.07939, abs=1e-5)
+    assert (r.ci_low, r.ci_high) == pytest.approx((-3.3654832, 0.2054832), abs=1e-7)
+
+
+def test_effect_sizes_by_hand():
+    # means 3 and 5, both variances 2.5: d = -2 / sqrt(2.5)
+    assert cohens_d([1, 2, 3, 4, 5], [3, 4, 5, 6, 7]) == pytest.approx(-2 / math.sqrt(2.5))
+    # differences [1, 2, 3]: mean 2, sd 1
+    assert paired_d_z([2, 4, 6], [1, 2, 3]) == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="pair up"):
+        paired_d_z([1, 2, 3], [1, 2])
+
+
+def test_two_proportion_z_test_by_hand():
+    # 45/100 vs 30/100: pooled p = 0.375, SE = sqrt(0.375 * 0.625 * 0.02), z^2 = 0.15^2 / 0.0046875 = 4.8
+    # (R: prop.test(c(45, 30), c(100, 100), correct = FALSE): X-squared = 4.8, p-value = 0.02846)
+    r = two_proportion_z_test(45, 100, 30, 100)
+    assert r.statistic ** 2 == pytest.approx(4.8)
+    assert r.p_value == pytest.approx(0.02846, abs=1e-5)
+    half = 1.959964 * math.sqrt(0.45 * 0.55 / 100 + 0.3 * 0.7 / 100)
+    assert (r.ci_low, r.ci_high) == pytest.approx((0.15 - half, 0.15 + half), abs=1e-6)
+    assert two_proportion_z_test(45, 100, 30, 100, alternative="greater").p_value == pytest.approx(0.02846 / 2, abs=1e-5)
+    assert two_proportion_z_test(45, 100, 30, 100, alternative="less").p_value == pytest.approx(1 - 0.02846 / 2, abs=1e-5)
+    same = two_proportion_z_test(10, 10, 20, 20)
+    assert (same.statistic, same.p_value) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="successes2=21 of n=20"):
+        two_proportion_z_test(1, 10, 21, 20)
+
+
+def test_mcnemar_matches_agresti_presidential_approval():
+    # Agresti, Categorical Data Analysis: approval at two surveys, 794 / 150 / 86 / 570.
+    # R: mcnemar.test(matrix(c(794, 86, 150, 570), 2)): McNemar's chi-squared = 16.818, p-value = 4.115e-05
+    r = mcnemar_from_counts(150, 86, exact=False)
+    assert r.statistic == pytest.approx(16.818, abs=1e-3) and r.p_value == pytest.approx(4.115e-05, abs=1e-8)
+    assert mcnemar_from_counts(150, 86, exact=False, correction=False).statistic == pytest.approx(64 ** 2 / 236)
+    exact = mcnemar_from_counts(150, 86)
+    assert exact.p_value == pytest.approx(2 * stats.binom.cdf(86, 236, 0.5))
+    assert mcnemar_from_counts(0, 0).p_value == 1.0
+    # paired outcomes: a alone succeeds on 3 items, b alone on 1; exact p = 2 * P(X <= 1 | 4, 1/2) = 10/16
+    a = np.array([True, True, True, False, True, False])
+    b = np.array([False, False, False, True, True, False])
+    r = mcnemar_test(a, b)
+    assert (r.b, r.c) == (3, 1) and r.p_value == pytest.approx(10 / 16)
+    with pytest.raises(ValueError, match="bool"):
+        mcnemar_test([1, 0], [0, 1])
+
+
+def test_anova_and_welch_anova_closed_forms():
+    groups = ([1, 2, 3], [4, 5, 6], [7, 8, 9])
+    # SS_between = 54 (df 2), SS_within = 6 (df 6): F = 27; P(F(2, 6) > 27) = (1 + 2 * 27 / 6) ** -3 = 0.001
+    r = one_way_anova(*groups)
+    assert (r.statistic, r.df_between, r.df_within) == pytest.approx((27.0, 2, 6))
+    assert r.p_value == pytest.approx(0.001) and r.eta_squared == pytest.approx(54 / 60)
+    # Welch: w_i = 3, A = 27, L = 3 (2/3)^2 / 2 = 2/3, B = 1 + 2/8 * L = 7/6: F = 162/7, df2 = 8 / (3 L) = 4
+    w = welch_anova(*groups)
+    assert (w.statistic, w.df_within) == pytest.approx((162 / 7, 4.0))
+    assert w.p_value == pytest.approx((1 + 2 * (162 / 7) / 4) ** -2)  # P(F(2, 4) > F) in closed form
+    with pytest.raises(ValueError, match="at least 2 groups"):
+        one_way_anova([1, 2, 3])
+
+
+def test_bootstrap_interval_of_the_mean():
+    x = np.random.default_rng(1).normal(10.0, 2.0, size=400)
+    for method in ("BCa", "percentile"):
+        ci = bootstrap_ci(x, method=method)
+        half = 1.959964 * x.std(ddof=0) / math.sqrt(x.size)  # the bootstrap's normal limit
+        assert ci.estimate == pytest.approx(x.mean())
+        assert ci.low == pytest.approx(x.mean() - half, abs=0.1 * half)
+        assert ci.high == pytest.approx(x.mean() + half, abs=0.1 * half)
+    assert bootstrap_ci(x, seed=3) == bootstrap_ci(x, seed=3)
+    assert bootstrap_ci([2.0, 2.0, 2.0]) == bootstrap_ci([2.0, 2.0, 2.0], method="BCa")
+    assert (bootstrap_ci([2.0, 2.0, 2.0]).low, bootstrap_ci([2.0, 2.0, 2.0]).high) == (2.0, 2.0)
+    with pytest.raises(ValueError, match="at least 2"):
+        bootstrap_ci([1.0])
+    with pytest.raises(ValueError, match="non-finite.*\\[1\\]"):
+        bootstrap_ci([1.0, float("nan")])
+
+
+def test_bootstrap_coverage_is_near_nominal():
+    rng = np.random.default_rng(0)
+    covered = sum(ci.low <= 0.0 <= ci.high for ci in (
+        bootstrap_ci(rng.normal(size=40), method="percentile", n_resamples=999, seed=k) for k in range(100)))
+    assert 85 <= covered <= 100  # 95 expected; binomial sd 2.2
