@@ -26,18 +26,17 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
+from codriver.envs.config import RaceConfig, TorConfig
+
 # ---------------------------------------------------------------------------------------------
 # env
 
 
 @dataclass
-class EnvSchema:
-    """Arguments of ``codriver.envs.make_env(scenario, batch_size, device, seed, **overrides)``.
-
-    ``batch_size`` follows the collector and ``device`` the run, so one switch moves everything.
-    ``overrides`` reach any field of the scenario's config dataclass (``RaceConfig`` /
-    ``TorConfig``); a misspelt field fails when the env is built, naming it.
-    """
+class _MakeEnvArgs:
+    """Arguments of ``codriver.envs.make_env(scenario, batch_size, device, seed, **overrides)``
+    besides the scenario's own fields. ``batch_size`` follows the collector and ``device`` the run,
+    so one switch moves everything."""
 
     _target_: str = "codriver.envs.make_env"
     _convert_: str = "all"
@@ -48,12 +47,16 @@ class EnvSchema:
 
 
 @dataclass
-class RaceEnvSchema(EnvSchema):
+class RaceEnvSchema(RaceConfig, _MakeEnvArgs):
+    """``env=race``: every ``RaceConfig`` field is a typed key (``env.lidar_rays=9``)."""
+
     scenario: str = "race"
 
 
 @dataclass
-class TorEnvSchema(EnvSchema):
+class TorEnvSchema(TorConfig, _MakeEnvArgs):
+    """``env=tor``: every ``TorConfig`` field is a typed key."""
+
     scenario: str = "tor"
 
 
@@ -134,14 +137,27 @@ class PPOAlgoSchema:
 
 @dataclass
 class TD3LossSchema:
-    """``HugTD3Loss`` arguments: TD3 (``weighting: none``), Hug-DRL (``hug``), IA-RL (``fixed``)."""
+    """``codriver.losses.td3.TD3Loss`` arguments besides the networks (gamma, tau and the actor
+    delay come from the algo node)."""
 
-    _target_: str = "torchrl.objectives.TD3Loss"
+    _target_: str = "codriver.losses.td3.TD3Loss"
     _partial_: bool = True
     policy_noise: float = 0.2
     noise_clip: float = 0.5
     loss_function: str = "l2"
     num_qvalue_nets: int = 2
+
+
+@dataclass
+class HugTD3LossSchema(TD3LossSchema):
+    """``codriver.losses.HugTD3Loss``: Hug-DRL (000) eqs. (8)-(9) ``weighting: hug``, IA-RL
+    ``fixed``, plain TD3 ``none``; ``form: paper | code``."""
+
+    _target_: str = "codriver.losses.hug_td3.HugTD3Loss"
+    weighting: str = "hug"
+    form: str = "paper"
+    omega: float = 0.997
+    fixed_weight: float = 1.0
 
 
 @dataclass
@@ -170,14 +186,24 @@ class TD3AlgoSchema:
     policy_delay: int = 2
     max_grad_norm: Optional[float] = None
     requires_human: bool = False
-    intervention_penalty: Optional[float] = None
     exploration: ExplorationSchema = field(default_factory=ExplorationSchema)
-    loss: Any = field(default_factory=TD3LossSchema)
+    loss: TD3LossSchema = field(default_factory=TD3LossSchema)
+
+
+@dataclass
+class HugTD3AlgoSchema(TD3AlgoSchema):
+    """TD3 with a human source (Hug-DRL, IA-RL, HI-RL): ``HugTD3Loss`` and an optional HI-RL
+    reward penalty at the first step of every intervention (``intervention_penalty``)."""
+
+    requires_human: bool = True
+    intervention_penalty: Optional[float] = None
+    loss: HugTD3LossSchema = field(default_factory=HugTD3LossSchema)
 
 
 @dataclass
 class DemonstrationSchema:
-    """Where demonstrations come from: a saved set (``path``) or ``frames`` recorded on the fly."""
+    """Where demonstrations come from: a saved set (``path``) or ``frames`` recorded on the fly by
+    the env's expert (``source``) into ``<run dir>/demonstrations``."""
 
     path: Optional[str] = None
     frames: int = 65_536
@@ -185,8 +211,20 @@ class DemonstrationSchema:
 
 
 @dataclass
+class BCLossSchema:
+    """``codriver.losses.bc.BCLoss``: NLL of the expert action under the TanhNormal actor."""
+
+    _target_: str = "codriver.losses.bc.BCLoss"
+    _partial_: bool = True
+    strength: float = 1.0
+    decay_steps: Optional[int] = None
+    intervened_only: bool = False
+    expert_action_clip: Optional[float] = 0.999
+
+
+@dataclass
 class BCAlgoSchema:
-    """Behavioural cloning pre-training on a demonstration set (thesis 002)."""
+    """Behavioural cloning pre-training on a demonstration set (thesis 002 §4.6)."""
 
     name: str = "bc"
     family: str = "pretrain"
@@ -195,32 +233,50 @@ class BCAlgoSchema:
     lr: float = 1e-3
     max_grad_norm: Optional[float] = 1.0
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
-    loss: Any = field(default_factory=lambda: {"_target_": "torchrl.objectives.BCLoss", "_partial_": True})
+    loss: BCLossSchema = field(default_factory=BCLossSchema)
 
 
 @dataclass
-class DiscriminatorSchema:
-    """GAIL discriminator D(s[, a]) (thesis 002; ML-Agents / TorchRL GAIL settings)."""
+class GAILDiscriminatorSchema:
+    """``codriver.losses.gail.GAILDiscriminator`` (thesis 002: 2 x 128 hidden, use_actions)."""
 
-    hidden: List[int] = field(default_factory=lambda: [128, 128])
-    lr: float = 3e-4
+    _target_: str = "codriver.losses.gail.GAILDiscriminator"
+    _partial_: bool = True
     use_actions: bool = True
-    updates_per_batch: int = 1
-    batch_size: int = 4096
-    loss: Any = field(default_factory=dict)
-    reward: Any = field(default_factory=dict)
+    num_cells: List[int] = field(default_factory=lambda: [128, 128])
+    normalize: bool = True
+
+
+@dataclass
+class GAILDiscriminatorLossSchema:
+    _target_: str = "codriver.losses.gail.GAILDiscriminatorLoss"
+    _partial_: bool = True
+    gradient_penalty_weight: float = 0.0
+
+
+@dataclass
+class GAILRewardSchema:
+    """``codriver.losses.gail.GAILReward``: extrinsic 1.0 + GAIL 0.01 (thesis 002 §4.6.4)."""
+
+    _target_: str = "codriver.losses.gail.GAILReward"
+    _partial_: bool = True
+    strength: float = 0.01
+    extrinsic_strength: float = 1.0
 
 
 @dataclass
 class GAILPPOAlgoSchema(PPOAlgoSchema):
-    """GAIL discriminator + PPO on the mixed reward: extrinsic * 1.0 + GAIL * 0.01 (thesis 002)."""
+    """GAIL discriminator + PPO on the mixed reward (thesis 002)."""
 
     name: str = "gail_ppo"
     family: str = "adversarial"
-    extrinsic_strength: float = 1.0
-    discriminator: DiscriminatorSchema = field(default_factory=DiscriminatorSchema)
+    discriminator_lr: float = 3e-4
+    discriminator_updates_per_batch: int = 4
+    discriminator_batch_size: int = 4096
+    discriminator: GAILDiscriminatorSchema = field(default_factory=GAILDiscriminatorSchema)
+    discriminator_loss: GAILDiscriminatorLossSchema = field(default_factory=GAILDiscriminatorLossSchema)
+    reward: GAILRewardSchema = field(default_factory=GAILRewardSchema)
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
-    bc: Any = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -229,18 +285,59 @@ class GAILPPOAlgoSchema(PPOAlgoSchema):
 
 @dataclass
 class LoggerSchema:
-    _target_: str = "codriver.logging.MCAPLogger"
+    """``codriver.logger.MCAPLogger`` arguments: ``<log_dir>/<exp_name>.mcap``."""
+
+    _target_: str = "codriver.logger.mcap_logger.MCAPLogger"
     exp_name: str = "run"
     log_dir: str = "${hydra:runtime.output_dir}"
-    progress_bar: bool = True
-    log_every_s: float = 5.0
+    flush_every_s: float = 5.0
+    compression: str = "zstd"
 
 
 @dataclass
 class NoLoggerSchema:
+    """``logger=none``: no file; the console progress stays."""
+
     _target_: Optional[str] = None
-    progress_bar: bool = True
-    log_every_s: float = 5.0
+
+
+@dataclass
+class NoHumanSchema:
+    """``human=none``: nobody guides the agent."""
+
+    _target_: Optional[str] = None
+
+
+@dataclass
+class TriggerSchema:
+    """When the simulated human wants control: the agent deviates from the expert by > threshold."""
+
+    _target_: str = "codriver.collectors.humans.DeviationTrigger"
+    threshold: float = 0.5
+
+
+@dataclass
+class SimulatedHumanSchema:
+    """``codriver.collectors.humans.SimulatedHuman`` around the env's autopilot (the expert and
+    the action spec are given at run time)."""
+
+    _target_: str = "codriver.collectors.humans.SimulatedHuman"
+    _partial_: bool = True
+    trigger: TriggerSchema = field(default_factory=TriggerSchema)
+    delay_steps: int = 2
+    release_steps: int = 5
+    noise_std: float = 0.05
+    budget_steps: Optional[int] = None
+    budget_fraction: Optional[float] = None
+    guided_episode_prob: float = 1.0
+
+
+@dataclass
+class ProgressSchema:
+    """Console progress (``codriver.logger.progress.TrainProgress``): a bar on a TTY, else a log line."""
+
+    enabled: Optional[bool] = None
+    log_every_s: float = 60.0
 
 
 @dataclass
@@ -291,6 +388,7 @@ class TrainSchema:
     logger: Any = MISSING
     human: Any = None
     obs_norm: ObsNormSchema = field(default_factory=ObsNormSchema)
+    progress: ProgressSchema = field(default_factory=ProgressSchema)
     eval: EvalSchema = field(default_factory=EvalSchema)
     checkpoint: CheckpointSchema = field(default_factory=CheckpointSchema)
 
@@ -328,10 +426,13 @@ _SCHEMAS: list[tuple[str | None, str, type]] = [
     ("collector", "collector", CollectorSchema),
     ("algo", "ppo_algo", PPOAlgoSchema),
     ("algo", "td3_algo", TD3AlgoSchema),
+    ("algo", "hug_td3_algo", HugTD3AlgoSchema),
     ("algo", "bc_algo", BCAlgoSchema),
     ("algo", "gail_ppo_algo", GAILPPOAlgoSchema),
     ("logger", "mcap_logger", LoggerSchema),
     ("logger", "no_logger", NoLoggerSchema),
+    ("human", "no_human", NoHumanSchema),
+    ("human", "simulated_human", SimulatedHumanSchema),
 ]
 
 

@@ -1,5 +1,7 @@
-# Race scenario: closed procedural circuits (or a track CSV), laps, race paper (004) reward.
-# Any field of the scenario config reaches make_env: env.<field>=<value> (see codriver.envs).
+# Race scenario (race paper 004): closed track, laps, progress reward, termination penalties.
+# Every RaceConfig field (codriver/envs/config.py) is a typed key: env.lidar_rays=9, env.track=<CSV>.
+# track: null drives the procedural circuit bank; the evaluation draws from the held-out bank.
 defaults:
   - race_env
   - _self_
+track: null

@@ -1,0 +1,7 @@
+# Behavioural cloning pre-training (thesis 002 §4.6): NLL of the expert's actions under the
+# TanhNormal actor, on a demonstration set (algo.demonstrations.path) or on frames the env's
+# autopilot records at start.
+defaults:
+  - bc_algo
+  - _self_
+name: bc

@@ -1,0 +1,4 @@
+# Nobody guides the agent.
+defaults:
+  - no_human
+  - _self_

@@ -1,0 +1,11 @@
+# A scripted human (collectors/humans/simulated.py): the env's autopilot as the expert, taking
+# control when the agent's action deviates from it by more than the threshold, after a 100 ms
+# reaction delay (2 steps at 20 Hz), holding control for at least 5 steps, with action noise.
+defaults:
+  - simulated_human
+  - _self_
+trigger:
+  threshold: 0.5
+delay_steps: 2
+release_steps: 5
+noise_std: 0.05

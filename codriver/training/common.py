@@ -1,0 +1,391 @@
+"""What every training loop shares: building envs, the run loop, evaluation, logging, checkpoints.
+
+A ``Trainer`` subclass per algorithm family (on-policy, off-policy, pre-training, adversarial)
+builds its modules in ``build()`` and consumes one collected batch in ``update(batch)``; the base
+class runs the loop:
+
+    for each batch of B x T frames:  update  ->  progress + log  ->  [evaluate]  ->  [checkpoint]
+
+Evaluation runs the deterministic policy on the held-out road set every ``eval.every_frames``.
+Checkpoints (``checkpoints/last.pt`` and ``best.pt`` by ``checkpoint.best_metric``) are written
+atomically at batch boundaries every ``checkpoint.every_frames``.
+
+Resume (``resume=<run dir>``) continues from ``last.pt`` with the same results as the
+uninterrupted run: at every checkpoint boundary *both* runs re-seed the training env from
+``(seed, iteration)`` and reset it (``_restart_env``), and the torch / numpy / python RNG states
+saved in the checkpoint are restored on resume; networks, optimisers, the observation
+normaliser, the exploration schedule, the human source and (off-policy) the replay buffer are
+restored. What is therefore not continued across a checkpoint boundary is the episode each env slot
+was in: every slot starts a new episode there, in both runs. With a ``multi_sync`` collector the
+worker processes own their envs and the equivalence is not guaranteed.
+"""
+from __future__ import annotations
+
+import abc
+import hashlib
+import logging
+import math
+import os
+import random
+import shutil
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase, ObservationNorm, RewardSum, TransformedEnv
+
+from codriver.config import resolve_device
+from codriver.keys import DONE, NEXT, OBSERVATION
+from codriver.logger.progress import TrainProgress
+from codriver.training.evaluation import episode_metrics, evaluate, first_episode_mask, summarize_metrics
+
+log = logging.getLogger("codriver.train")
+EPISODE_RETURN = "episode_reward"
+"""Written by torchrl's ``RewardSum`` on the training env: the running return of each slot."""
+
+
+def derived_seed(seed: int, *parts: int | str) -> int:
+    """A 31-bit seed that depends on ``seed`` and ``parts`` (e.g. the iteration) only."""
+    digest = hashlib.sha256(":".join(map(str, (seed, *parts))).encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def rng_state() -> dict[str, Any]:
+    """torch (CPU and CUDA), numpy and python RNG states."""
+    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename it over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def fit_observation_norm(env: EnvBase, steps: int, min_scale: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std [F] of the observation over ``steps`` random-action steps of every slot."""
+    with torch.no_grad():
+        rollout = env.rollout(steps, break_when_any_done=False)
+    obs = rollout.get(OBSERVATION).reshape(-1, rollout.get(OBSERVATION).shape[-1]).float()
+    return obs.mean(0), obs.std(0).clamp_min(min_scale)
+
+
+def wrap_env(base: EnvBase, obs_norm: tuple[torch.Tensor, torch.Tensor] | None) -> TransformedEnv:
+    """The env the loops see: ``ObservationNorm`` (if fitted) and ``RewardSum`` (episode returns)."""
+    env = TransformedEnv(base)
+    if obs_norm is not None:
+        loc, scale = obs_norm
+        env.append_transform(ObservationNorm(loc=loc.to(base.device), scale=scale.to(base.device),
+                                             in_keys=[OBSERVATION], standard_normal=True))
+    env.append_transform(RewardSum())
+    return env
+
+
+class Trainer(abc.ABC):
+    """One training run of ``cfg`` (a composed ``conf/train.yaml``) writing into ``run_dir``."""
+
+    family: str = ""
+    uses_collector: bool = True
+
+    def __init__(self, cfg: DictConfig, run_dir: str | os.PathLike):
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.device = torch.device(resolve_device(cfg.device))
+        seed_everything(cfg.seed)
+        self.collector_spec = instantiate(cfg.collector)
+        self.frames = 0
+        self.iteration = 0
+        self.best_score = -math.inf
+        self.last_eval: dict[str, float] = {}
+        self._metrics_since_log: list[dict[str, float]] = []
+        self.obs_norm = self._fit_obs_norm() if cfg.obs_norm.enabled else None
+        self.env = self.make_env(train=True)
+        self.eval_env = self.make_env(train=False)
+        self.action_spec = self.env.action_spec_unbatched
+        self.obs_dim = int(self.env.observation_spec[OBSERVATION].shape[-1])
+        self.network = instantiate(cfg.network)
+        self.human = self.make_human()
+        self.build()
+
+    # ------------------------------------------------------------------ construction
+    def base_env(self, *, train: bool, **kwargs) -> EnvBase:
+        """The scenario env of ``cfg.env`` (held-out roads and ``eval.env_overrides`` if not ``train``)."""
+        if train:
+            return instantiate(self.cfg.env, device=str(self.device), **kwargs)
+        overrides = {"batch_size": self.cfg.eval.episodes, "seed": self.cfg.eval.seed, "heldout": True,
+                     **OmegaConf.to_container(self.cfg.eval.env_overrides), **kwargs}
+        return instantiate(self.cfg.env, device=str(self.device), **overrides)
+
+    def make_human(self):
+        """The human source of ``cfg.human`` around the env's autopilot, or None (``human=none``)."""
+        if self.cfg.human is None or self.cfg.human.get("_target_") is None:
+            return None
+        from codriver.training.demonstrations import expert_policy
+
+        expert = expert_policy(self.env, "autopilot")
+        return instantiate(self.cfg.human)(expert=expert, action_spec=self.action_spec,
+                                           seed=derived_seed(self.cfg.seed, "human"))
+
+    def _fit_obs_norm(self) -> tuple[torch.Tensor, torch.Tensor]:
+        env = self.base_env(train=True)
+        env.set_seed(derived_seed(self.cfg.seed, "obs_norm"))
+        return fit_observation_norm(env, self.cfg.obs_norm.init_steps, self.cfg.obs_norm.min_scale)
+
+    def make_env(self, *, train: bool) -> TransformedEnv:
+        return wrap_env(self.base_env(train=train), self.obs_norm)
+
+    def optimizers(self, loss, lrs: dict[str, float]) -> dict[str, torch.optim.Optimizer]:
+        """One Adam per ``loss.param_groups()`` entry, learning rate ``lrs[name]``."""
+        groups = loss.param_groups()
+        missing = sorted(set(groups) - set(lrs))
+        if missing:
+            raise KeyError(f"no learning rate for the parameter group(s) {missing} of {type(loss).__name__}")
+        return {name: torch.optim.Adam(params, lr=lrs[name]) for name, params in groups.items()}
+
+    @abc.abstractmethod
+    def build(self) -> None:
+        """Create the policy, losses, optimisers and buffers."""
+
+    @property
+    @abc.abstractmethod
+    def policy(self):
+        """The policy the collector runs (exploration and human guidance included)."""
+
+    @property
+    @abc.abstractmethod
+    def eval_policy(self):
+        """The policy evaluated deterministically (and saved for ``codriver-eval``)."""
+
+    @abc.abstractmethod
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Consume one collected batch ``[..., T]``; return scalar diagnostics."""
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """Everything a resumed run needs besides the replay buffer (see ``save_extra``)."""
+        return {
+            "frames": self.frames,
+            "iteration": self.iteration,
+            "best_score": self.best_score,
+            "rng": rng_state(),
+            "obs_norm": self.obs_norm,
+            "policy": self.eval_policy.state_dict(),
+            "modules": self.modules_state(),
+            "human": None if self.human is None else self.human.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.frames, self.iteration, self.best_score = state["frames"], state["iteration"], state["best_score"]
+        self.load_modules_state(state["modules"])
+        if self.human is not None:
+            self.human.load_state_dict(state["human"])
+        set_rng_state(state["rng"])
+
+    @abc.abstractmethod
+    def modules_state(self) -> dict[str, Any]:
+        """State of the networks, losses (target params included) and optimisers."""
+
+    @abc.abstractmethod
+    def load_modules_state(self, state: dict[str, Any]) -> None: ...
+
+    def save_extra(self, directory: Path) -> None:
+        """Large state kept beside the checkpoint file (the replay buffer)."""
+
+    def load_extra(self, directory: Path) -> None: ...
+
+    # ------------------------------------------------------------------ the loop
+    @property
+    def total_frames(self) -> int:
+        return int(self.cfg.total_frames)
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.run_dir / "checkpoints"
+
+    def resume_from(self, run_dir: str | os.PathLike) -> None:
+        path = Path(run_dir) / "checkpoints" / "last.pt"
+        if not path.is_file():
+            raise FileNotFoundError(f"resume={run_dir}: no checkpoint at {path}")
+        state = torch.load(path, map_location=self.device, weights_only=False)
+        obs_norm = state["obs_norm"]
+        if (obs_norm is None) != (self.obs_norm is None):
+            raise ValueError(f"resume={run_dir}: obs_norm.enabled differs from the checkpointed run")
+        if obs_norm is not None:
+            self.obs_norm = tuple(t.to(self.device) for t in obs_norm)
+            self.env, self.eval_env = self.make_env(train=True), self.make_env(train=False)
+            self.rebind_env()
+        self.load_extra(path.parent / state["extra_dir"])
+        self.load_state_dict(state)
+        log.info("resumed from %s at %d frames (iteration %d)", path, self.frames, self.iteration)
+
+    def rebind_env(self) -> None:
+        """Called when ``self.env`` was rebuilt (resume with a restored normaliser)."""
+
+    def batches(self) -> Iterator[TensorDictBase]:
+        """Collected batches until ``total_frames``; the env restarts at checkpoint boundaries."""
+        remaining = self.total_frames - self.frames
+        if remaining <= 0:
+            return
+        collector = self.collector_spec.make(self.collector_env(), self.policy, total_frames=remaining,
+                                             device=self.device)
+        self._collector = collector
+        if self.frames > 0:
+            self._restart_env()
+        try:
+            yield from collector
+        finally:
+            collector.shutdown()
+
+    def collector_env(self):
+        if self.collector_spec.kind == "sync":
+            return self.env
+        cfg, obs_norm, device = self.cfg, self.obs_norm, str(self.device)
+        return _EnvFactory(cfg, obs_norm, device)
+
+    def _restart_env(self) -> None:
+        """Re-seed the training env from (seed, iteration) and start new episodes in every slot."""
+        if self.collector_spec.kind != "sync":
+            return
+        self.env.set_seed(derived_seed(self.cfg.seed, "env", self.iteration))
+        self._collector.reset()
+
+    def frames_in(self, batch: TensorDictBase) -> int:
+        return batch.numel()
+
+    def run(self, logger=None) -> dict[str, float]:
+        """Train to ``total_frames`` (or ``max_wall_s``); returns the last evaluation's metrics."""
+        cfg = self.cfg
+        self.logger = logger
+        progress = TrainProgress(self.total_frames, enabled=cfg.progress.enabled, initial_frames=self.frames,
+                                 log_every_s=cfg.progress.log_every_s)
+        t_start = time.monotonic()
+        next_eval = _next_multiple(self.frames, cfg.eval.every_frames)
+        next_ckpt = _next_multiple(self.frames, cfg.checkpoint.every_frames)
+        if self.frames == 0:
+            self.evaluate_and_log()
+        for batch in self.batches():
+            self.iteration += 1
+            self.frames += self.frames_in(batch)
+            metrics = self.update(batch)
+            metrics.update(self.episode_stats(batch))
+            self.log_scalars("train", metrics)
+            progress.update(min(self.frames, self.total_frames), **{k: metrics[k] for k in self.progress_keys(metrics)})
+            out_of_time = cfg.max_wall_s is not None and time.monotonic() - t_start >= cfg.max_wall_s
+            if self.frames >= next_eval or out_of_time:
+                self.evaluate_and_log()
+                next_eval = _next_multiple(self.frames, cfg.eval.every_frames)
+            if self.frames >= next_ckpt or out_of_time:
+                self.save_checkpoint()
+                next_ckpt = _next_multiple(self.frames, cfg.checkpoint.every_frames)
+                if self.uses_collector:
+                    self._restart_env()
+            if out_of_time:
+                log.info("max_wall_s=%s reached at %d frames", cfg.max_wall_s, self.frames)
+                break
+        if self.last_eval.get("frames") != self.frames:
+            self.evaluate_and_log()
+        self.save_checkpoint()
+        progress.close()
+        return self.last_eval
+
+    def progress_keys(self, metrics: dict[str, float]) -> list[str]:
+        return [k for k in ("return", "lr", "loss_objective", "loss_critic", "loss_actor", "loss_qvalue",
+                            "loss_bc", "loss_discriminator") if k in metrics]
+
+    def episode_stats(self, batch: TensorDictBase) -> dict[str, float]:
+        """Mean return and count of the episodes that ended in ``batch`` (NaN return if none)."""
+        if (NEXT, EPISODE_RETURN) not in batch.keys(True):
+            return {}
+        done = batch.get((NEXT, DONE))
+        returns = batch.get((NEXT, EPISODE_RETURN))[done]
+        return {"return": float(returns.mean()) if returns.numel() else math.nan, "episodes": float(returns.numel())}
+
+    def log_scalars(self, prefix: str, metrics: dict[str, float]) -> None:
+        if self.logger is None:
+            return
+        for name, value in metrics.items():
+            self.logger.log_scalar(f"{prefix}/{name}", float(value), step=self.frames)
+
+    # ------------------------------------------------------------------ evaluation, checkpoints
+    def evaluate_and_log(self) -> dict[str, float]:
+        cfg = self.cfg.eval
+        t0 = time.monotonic()
+        rollout = evaluate(self.eval_policy, self.eval_env, cfg.max_steps, seed=cfg.seed)
+        metrics = summarize_metrics(episode_metrics(rollout))
+        metrics["wall_s"] = time.monotonic() - t0
+        self.log_scalars("eval", metrics)
+        if self.logger is not None and cfg.scenes > 0 and hasattr(self.logger, "log_eval_scene"):
+            self.write_scenes(rollout)
+        self.last_eval = {**metrics, "frames": self.frames}
+        log.info("eval at %d frames: %s", self.frames,
+                 ", ".join(f"{k}={v:.4g}" for k, v in metrics.items()))
+        return metrics
+
+    def write_scenes(self, rollout: TensorDictBase) -> None:
+        """Foxglove scenes of the first ``eval.scenes`` evaluation episodes (if the env exposes poses)."""
+        scene = getattr(self.eval_env.base_env, "scene_arrays", None)
+        if scene is None:
+            return
+        n = min(self.cfg.eval.scenes, rollout.shape[0])
+        arrays = scene(rollout[:n], first_episode_mask(rollout[:n]))
+        self.logger.log_eval_scene(self.frames, **arrays)
+
+    def save_checkpoint(self) -> None:
+        """``last.pt`` always, ``best.pt`` when this evaluation beat the best, both atomic.
+
+        Large state (the replay buffer) goes to ``checkpoints/extra_<frames>/`` first and
+        ``last.pt`` names it, so a kill at any moment leaves a consistent ``last.pt``; older
+        extra directories are removed once the new ``last.pt`` is in place.
+        """
+        score = self.last_eval.get(self.cfg.checkpoint.best_metric.removeprefix("eval/"), math.nan)
+        improved = self.last_eval.get("frames") == self.frames and math.isfinite(score) and score > self.best_score
+        if improved:
+            self.best_score = score
+        state = self.state_dict()
+        extra = self.checkpoint_dir / f"extra_{self.frames:012d}"
+        extra.mkdir(parents=True, exist_ok=True)
+        self.save_extra(extra)
+        state["extra_dir"] = extra.name
+        atomic_save(state, self.checkpoint_dir / "last.pt")
+        for old in self.checkpoint_dir.glob("extra_*"):
+            if old.name != extra.name:
+                shutil.rmtree(old, ignore_errors=True)
+        if improved:
+            atomic_save(state, self.checkpoint_dir / "best.pt")
+
+
+class _EnvFactory:
+    """Picklable constructor of the wrapped training env, for ``MultiSyncCollector`` workers."""
+
+    def __init__(self, cfg: DictConfig, obs_norm, device: str):
+        self.cfg, self.obs_norm, self.device = cfg, obs_norm, device
+
+    def __call__(self) -> TransformedEnv:
+        return wrap_env(instantiate(self.cfg.env, device=self.device), self.obs_norm)
+
+
+def _next_multiple(frames: int, every: int) -> int:
+    return (frames // every + 1) * every

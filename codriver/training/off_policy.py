@@ -1,0 +1,150 @@
+"""Off-policy loop (TD3 family): replay buffer on the env's device, initial random frames, a fixed
+number of updates per collected batch, delayed actor, soft target updates.
+
+One loop serves TD3, Hug-DRL, IA-RL and HI-RL (Hug-DRL, seed 000): the loss (``algo.loss``)
+decides how the actor uses the human action, ``HumanGuidance`` (collectors/guidance.py) writes
+the executed action of eq. (2) and the intervention flag J into every collected step, so the
+replay tuple carries J (eq. 11); HI-RL adds ``algo.intervention_penalty`` to the reward of
+every step where an intervention starts.
+
+During the first ``algo.init_random_frames`` frames the agent's action is uniform in the action
+box (human guidance, when there is one, still applies) and no update runs.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import ExplorationType, exploration_type
+
+from codriver.collectors.factory import exploration_policy, replay_buffer
+from codriver.keys import ACTION
+from codriver.training.common import Trainer
+
+
+class UniformWarmup(TensorDictModuleBase):
+    """Runs ``policy``, or, while ``active`` and exploring, writes a uniform action in the box."""
+
+    def __init__(self, policy: TensorDictModuleBase, action_spec) -> None:
+        super().__init__()
+        self.policy = policy
+        self.action_spec = action_spec
+        self.active = False
+        self.in_keys = list(policy.in_keys)
+        self.out_keys = list(policy.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.active and exploration_type() in (ExplorationType.RANDOM, None):
+            return tensordict.set(ACTION, self.action_spec.rand(tensordict.batch_size).to(tensordict.device))
+        return self.policy(tensordict)
+
+
+class OffPolicyTrainer(Trainer):
+    """TD3 / Hug-TD3 / IA-RL / HI-RL (``algo.loss`` picks the actor loss)."""
+
+    family = "off_policy"
+
+    def build(self) -> None:
+        algo = self.cfg.algo
+        if algo.requires_human and self.human is None:
+            raise ValueError(f"algo={algo.name} learns from human guidance: choose a human source "
+                             f"(human=simulated), not human=none")
+        self.actor = self.network.td3_actor(self.obs_dim, self.action_spec).to(self.device)
+        qvalue = self.network.qvalue(self.obs_dim, self.action_spec.shape[-1]).to(self.device)
+        self.loss = instantiate(algo.loss)(actor_network=self.actor, qvalue_network=qvalue,
+                                           action_spec=self.action_spec, gamma=algo.gamma, tau=algo.tau,
+                                           policy_update_delay=algo.policy_delay)
+        self.optim = self.optimizers(self.loss, {"loss_actor": algo.lr_actor, "loss_qvalue": algo.lr_critic})
+        explore = exploration_policy(self.actor, self.action_spec, sigma_init=algo.exploration.sigma_init,
+                                     sigma_end=algo.exploration.sigma_end,
+                                     annealing_frames=algo.exploration.annealing_frames)
+        self.noise = explore[-1]
+        self.warmup = UniformWarmup(explore, self.action_spec)
+        self._policy = self.warmup if self.human is None else self.guided(self.warmup)
+        self.buffer = replay_buffer(algo.buffer_size, algo.batch_size, self.device)
+        self.value_updates = 0
+
+    def guided(self, policy):
+        from codriver.collectors.guidance import HumanGuidance
+
+        return HumanGuidance(policy, self.human)
+
+    @property
+    def policy(self):
+        return self._policy
+
+    @property
+    def eval_policy(self):
+        return self.actor
+
+    def modules_state(self) -> dict[str, Any]:
+        return {
+            "loss": self.loss.state_dict(),
+            "optim": {name: opt.state_dict() for name, opt in self.optim.items()},
+            "noise": self.noise.state_dict(),
+            "value_updates": self.value_updates,
+        }
+
+    def load_modules_state(self, state: dict[str, Any]) -> None:
+        self.loss.load_state_dict(state["loss"])
+        for name, opt in self.optim.items():
+            opt.load_state_dict(state["optim"][name])
+        self.noise.load_state_dict(state["noise"])
+        self.value_updates = state["value_updates"]
+
+    def save_extra(self, directory: Path) -> None:
+        if self.cfg.checkpoint.save_replay_buffer:
+            self.buffer.dumps(directory / "replay_buffer")
+
+    def load_extra(self, directory: Path) -> None:
+        if self.cfg.checkpoint.save_replay_buffer:
+            self.buffer.loads(directory / "replay_buffer")
+
+    def batches(self):
+        self.warmup.active = self.frames < self.cfg.algo.init_random_frames
+        for batch in super().batches():
+            yield batch
+            self.warmup.active = self.frames < self.cfg.algo.init_random_frames
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        algo = self.cfg.algo
+        warm = self.warmup.active
+        frames = batch.numel()
+        self.buffer.extend(batch.reshape(-1))
+        self.noise.step(frames)
+        metrics: dict[str, float] = {"sigma": float(self.noise.sigma), "buffer": float(len(self.buffer))}
+        if warm or len(self.buffer) < algo.batch_size:
+            return metrics
+        sums: dict[str, torch.Tensor] = {}
+        actor_updates = 0
+        for _ in range(algo.updates_per_batch):
+            sample = self.buffer.sample()
+            loss_q, _ = self.loss.value_loss(sample)
+            self._step("loss_qvalue", loss_q)
+            self.value_updates += 1
+            sums["loss_qvalue"] = sums.get("loss_qvalue", 0.0) + loss_q.detach()
+            if self.loss.actor_update_due(self.value_updates):
+                loss_a, meta = self.loss.actor_loss(sample)
+                self._step("loss_actor", loss_a)
+                self.loss.target_updater.step()
+                actor_updates += 1
+                sums["loss_actor"] = sums.get("loss_actor", 0.0) + loss_a.detach()
+                for key, value in meta.items():
+                    if torch.is_tensor(value) and value.numel() == 1:
+                        sums[key] = sums.get(key, 0.0) + value.detach().float()
+        for key, value in sums.items():
+            n = algo.updates_per_batch if key == "loss_qvalue" else max(actor_updates, 1)
+            metrics[key] = float(value) / n
+        return metrics
+
+    def _step(self, group: str, loss: torch.Tensor) -> None:
+        opt = self.optim[group]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.cfg.algo.max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(self.loss.param_groups()[group], self.cfg.algo.max_grad_norm)
+        opt.step()

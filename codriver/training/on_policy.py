@@ -1,0 +1,100 @@
+"""On-policy loop (PPO): collect B x T, GAE once per batch, ``epochs`` passes of minibatches.
+
+Race paper (004) Table A.3 / A.5 settings through ``conf/algo/ppo.yaml``; the learning rate decays
+linearly in collected frames from ``algo.lr`` to ``algo.lr_end`` (Stable-Baselines3's linear
+schedule ``[1: 2.5, 0: 0.5] * 1e-4`` of Table A.3). Advantages are computed once per batch with
+the critic of that moment, as Stable-Baselines3 does.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from tensordict import TensorDictBase
+from torchrl.objectives import ValueEstimators
+
+from codriver.collectors.factory import replay_buffer
+from codriver.training.common import Trainer
+
+PPO_LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
+
+
+def linear_lr(lr_start: float, lr_end: float, frames: int, total_frames: int) -> float:
+    """Learning rate after ``frames`` of ``total_frames``: linear from ``lr_start`` to ``lr_end``."""
+    progress = min(max(frames / total_frames, 0.0), 1.0)
+    return lr_start + (lr_end - lr_start) * progress
+
+
+class OnPolicyTrainer(Trainer):
+    """PPO through ``ClipPPOLoss`` with GAE (``algo.loss`` holds the loss arguments)."""
+
+    family = "on_policy"
+
+    def build(self) -> None:
+        algo = self.cfg.algo
+        fpb = self.collector_spec.frames_per_batch
+        if algo.minibatch_size > fpb:
+            raise ValueError(f"algo.minibatch_size={algo.minibatch_size} exceeds the collector's frames per "
+                             f"batch {fpb} (collector.num_envs x collector.steps_per_env)")
+        self.actor, self.critic = self.network.ppo_actor_critic(self.obs_dim, self.action_spec)
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.loss = instantiate(algo.loss)(actor_network=self.actor, critic_network=self.critic)
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=algo.gamma, lmbda=algo.gae_lambda)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
+        self.minibatches = replay_buffer(fpb, algo.minibatch_size, self.device, without_replacement=True)
+
+    @property
+    def policy(self):
+        return self.actor
+
+    @property
+    def eval_policy(self):
+        return self.actor
+
+    def modules_state(self) -> dict[str, Any]:
+        return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_modules_state(self, state: dict[str, Any]) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
+    def set_lr(self) -> float:
+        algo = self.cfg.algo
+        lr = linear_lr(algo.lr, algo.lr_end, self.frames, self.cfg.total_frames)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        return lr
+
+    def prepare(self, batch: TensorDictBase) -> dict[str, float]:
+        """Hook before GAE (the adversarial loop replaces the reward here)."""
+        return {}
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        algo = self.cfg.algo
+        lr = self.set_lr()
+        metrics = self.prepare(batch)
+        with torch.no_grad():
+            self.loss.value_estimator(batch)
+        self.minibatches.empty()
+        self.minibatches.extend(batch.reshape(-1))
+        sums: dict[str, torch.Tensor] = {}
+        count = 0
+        for _ in range(algo.epochs):
+            for minibatch in self.minibatches:
+                out = self.loss(minibatch)
+                total = sum(out[k] for k in PPO_LOSS_TERMS if k in out.keys())
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), algo.max_grad_norm)
+                self.optimizer.step()
+                for key in (*PPO_LOSS_TERMS, "entropy", "clip_fraction", "kl_approx", "ESS"):
+                    if key in out.keys():
+                        sums[key] = sums.get(key, 0.0) + out[key].detach()
+                sums["grad_norm"] = sums.get("grad_norm", 0.0) + grad_norm.detach()
+                count += 1
+        metrics.update({k: float(v) / count for k, v in sums.items()})
+        metrics["lr"] = lr
+        metrics["advantage_std"] = float(batch.get("advantage").std())
+        return metrics
