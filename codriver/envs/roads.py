@@ -295,6 +295,9 @@ def bezier_open_road(rng: np.random.Generator, *, length_m=(300.0, 1000.0), widt
     target_m = _uniform(rng, length_m, "length_m")
     half_w = 0.5 * _uniform(rng, width_m, "width_m")
     lo_a, hi_a = anchor_spacing_m
+    if not 0 < lo_a <= hi_a:
+        raise ValueError(f"anchor_spacing_m must be a (low, high) range of positive lengths, "
+                         f"got {anchor_spacing_m}")
     reason = "no try"
     for _ in range(max_tries):
         anchors, tangent, total = [np.zeros(2)], [0.0], 0.0

@@ -239,6 +239,9 @@ def test_bank_fields_shapes_padding_and_geometry(circuits):
         total = float(circuits.curvature_1pm[r, :n].numpy() @ (
             0.5 * (np.linalg.norm(seg, axis=1) + np.roll(np.linalg.norm(seg, axis=1), 1))))
         assert math.isclose(abs(total), 2 * math.pi, rel_tol=1e-9)
+    back = bank.polyline(3)
+    assert not back.closed and len(back.xy) == int(bank.n_points[3])
+    np.testing.assert_array_equal(back.xy[:, 1], bank.y_m[3, : len(back.xy)].double().numpy())
     picked = bank[torch.tensor([4, 0, 4])]
     assert picked.x_m.shape == (3, p) and picked.road_id.tolist() == [4, 0, 4]
 
