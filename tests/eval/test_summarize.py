@@ -1,0 +1,93 @@
+"""summarize_multirun on synthetic Hydra multirun dirs written with MCAPLogger."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from codriver.eval.plots import mean_curve
+from codriver.eval.summarize import config_label, find_runs, main, summarize_multirun
+from codriver.logger import MCAPLogger
+
+FINAL = {("ppo", 0): 10.0, ("ppo", 1): 12.0, ("ppo", 2): 17.0, ("td3", 0): 3.0, ("td3", 1): 5.0}
+
+
+def _job(job_dir, overrides, curve, truncate=False):
+    (job_dir / ".hydra").mkdir(parents=True)
+    (job_dir / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    logger = MCAPLogger("run", job_dir, handle_sigterm=False)
+    for step, value in curve:
+        logger.log_scalar("eval/return", value, step=step)
+        logger.log_scalar("train/loss", -value, step=step)
+    logger.shutdown()
+    if truncate:  # a run killed before finish(): no summary, no footer
+        data = (job_dir / "run.mcap").read_bytes()
+        (job_dir / "run.mcap").write_bytes(data[: len(data) - 200])
+
+
+@pytest.fixture
+def multirun(tmp_path):
+    root = tmp_path / "multirun" / "2026-12-13" / "10-00-00"
+    for num, ((algo, seed), final) in enumerate(FINAL.items()):
+        curve = [(1000 * k, final * k / 4) for k in range(5)]  # rises linearly to `final` at 4000 frames
+        curve.append((5000, float("nan")))  # a last eval with no finished episode
+        _job(root / str(num), [f"algo={algo}", f"seed={seed}"], curve, truncate=(num == 1))
+    (root / "9" / ".hydra").mkdir(parents=True)  # a job that died before creating its logger
+    (root / "9" / ".hydra" / "overrides.yaml").write_text("- algo=ppo\n- seed=9\n")
+    return tmp_path / "multirun"
+
+
+def test_groups_by_configuration_over_seeds(multirun):
+    summary = summarize_multirun(multirun)
+    assert [r.config for r in summary.rows] == ["algo=ppo", "algo=td3"]
+    ppo, td3 = summary.rows
+    assert ppo.n_runs == 3 and sorted(ppo.values) == [10.0, 12.0, 17.0]  # the truncated run is read too
+    assert ppo.mean == pytest.approx(13.0) and ppo.std == pytest.approx(np.std([10, 12, 17], ddof=1))
+    assert 10.0 <= ppo.ci_low < ppo.mean < ppo.ci_high <= 17.0
+    assert td3.mean == pytest.approx(4.0) and 3.0 <= td3.ci_low <= td3.ci_high <= 5.0
+    assert [why for _, why in summary.skipped] == ["no run.mcap"]
+    assert summary.skipped[0][0].endswith("/9")
+    assert summarize_multirun(multirun, last_n=2).rows[0].mean == pytest.approx(13.0 * (1 + 0.75) / 2)
+    assert summarize_multirun(multirun, "train/loss").rows[1].mean == pytest.approx(-4.0)
+    assert "no topic /eval/nothing" in summarize_multirun(multirun, "eval/nothing").skipped[0][1]
+
+
+def test_writes_table_json_csv_and_learning_curves(multirun, tmp_path, capsys):
+    assert main([str(multirun), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    table = printed.splitlines()
+    assert table[1].split() == ["configuration", "n", "mean", "std", "95%", "CI"]
+    assert table[2].split()[:3] == ["algo=ppo", "3", "13"] and table[3].split()[:3] == ["algo=td3", "2", "4"]
+    data = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [c["config"] for c in data["configurations"]] == ["algo=ppo", "algo=td3"]
+    assert data["configurations"][0]["mean"] == pytest.approx(13.0) and len(data["runs"]) == 5
+    with open(tmp_path / "out" / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows[1]["configuration"] == "algo=td3" and float(rows[1]["mean"]) == pytest.approx(4.0)
+    png = (tmp_path / "out" / "learning_curves.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_named_job_dirs_labels_and_single_runs(tmp_path):
+    root = tmp_path / "multirun" / "d" / "t"
+    _job(root / "algo=ppo,env.lanes=3,seed=0", ["algo=ppo", "+env.lanes=3", "seed=0"], [(0, 1.0), (10, 2.0)])
+    _job(root / "seed=1", ["seed=1"], [(0, 5.0)])
+    assert [p.name for p in find_runs(tmp_path / "multirun")] == ["algo=ppo,env.lanes=3,seed=0", "seed=1"]
+    summary = summarize_multirun(tmp_path / "multirun")
+    assert [r.config for r in summary.rows] == ["(defaults)", "+env.lanes=3,algo=ppo"]
+    single = summary.rows[0]
+    assert single.n_runs == 1 and single.mean == 5.0 and np.isnan(single.std) and np.isnan(single.ci_low)
+    assert json.loads(json.dumps(summary.to_dict()))["configurations"][0]["std"] is None
+    assert config_label(["seed=3", "algo=td3"], ignore=("seed", "algo")) == "(defaults)"
+    with pytest.raises(FileNotFoundError, match="multirun directory"):
+        summarize_multirun(tmp_path / "nope")
+
+
+def test_mean_curve_averages_runs_on_their_common_range():
+    steps, mean, std = mean_curve([(np.array([0, 10, 20]), np.array([0.0, 1.0, 2.0])),
+                                   (np.array([5, 15, 30]), np.array([0.0, 2.0, np.nan]))])
+    # common range [5, 15] (run 2's last point is NaN); run 1 at 5 and 15 interpolates to 0.5, 1.5
+    assert steps.tolist() == [5, 10, 15]
+    np.testing.assert_allclose(mean, [0.25, 1.0, 1.75])
+    np.testing.assert_allclose(std, [0.25 * np.sqrt(2), 0.0, 0.25 * np.sqrt(2)])  # ddof 1
