@@ -1,22 +1,28 @@
-"""codriver.losses.CompositeLoss: contract, union of outputs with coefficients, clashes, groups, routing."""
+"""codriver.losses.CompositeLoss: contract, union of outputs with coefficients, clashes, groups, routing.
+
+Members: TD3 + BC auxiliary (Hug-DRL-style off-policy with a cloning term), PPO + BC auxiliary (the
+thesis' (002) recipe), two BC terms (name clash), BC + GAIL discriminator on their own batches.
+"""
 
 import pytest
 import torch
 from tensordict import TensorDict
 from torch import nn
 
-from codriver.keys import HUMAN_ACTION, HUMAN_INTERVENE
+from codriver.keys import ACTION, HUMAN_ACTION, HUMAN_INTERVENE
 from codriver.losses.bc import BCLoss
 from codriver.losses.compose import CompositeLoss
 from codriver.losses.gail import GAILDiscriminator, GAILDiscriminatorLoss
+from codriver.losses.ppo import PPOLoss
 from codriver.losses.td3 import TD3Loss
 
 from ._contract import LossContract, forward_seeded
+from ._toys import ACTION_SPEC, make_actor, make_qvalue
+from ._toys import make_transitions as make_td3_batch
 from .test_bc import make_batch as make_bc_batch
 from .test_bc import make_deterministic_actor
 from .test_gail import make_gail_batch
-from .test_td3 import ACTION_SPEC, make_actor, make_qvalue
-from .test_td3 import make_batch as make_td3_batch
+from .test_ppo import make_critic, make_rollout, make_tanh_actor
 
 
 def make_td3_with_bc(bc_coefficient: float = 0.5):
@@ -36,6 +42,40 @@ class TestCompositeLossContract(LossContract):
 
     def written_keys(self, loss):
         return (loss.losses["td3"].tensor_keys.priority,)
+
+
+def make_ppo_with_bc():
+    """PPO plus the NLL of the executed action (the thesis' BC beside PPO), one TanhNormal actor."""
+    actor = make_tanh_actor()
+    ppo, bc = PPOLoss(actor, make_critic()), BCLoss(actor, strength=0.5, decay_steps=50_000)
+    return CompositeLoss({"ppo": ppo, "bc": bc}), ppo, bc
+
+
+class TestCompositePPOWithBCContract(LossContract):
+    renamable_keys = ("advantage", "expert_action")
+
+    def make_loss_and_batch(self):
+        torch.manual_seed(4)
+        composite, _, bc = make_ppo_with_bc()
+        bc.set_keys(expert_action="expert_action")  # a key of its own, so renaming it leaves PPO's alone
+        batch = make_rollout()
+        batch["expert_action"] = batch[ACTION].clone()
+        return composite, batch
+
+
+def test_ppo_with_bc_is_the_sum_of_its_members():
+    torch.manual_seed(4)
+    composite, ppo, bc = make_ppo_with_bc()
+    batch = make_rollout()
+    out = forward_seeded(composite, batch)
+    ppo_out, bc_out = forward_seeded(ppo, batch), bc(batch.clone())
+    assert sorted(out.keys()) == sorted([*ppo.out_keys, *bc.out_keys])
+    for key in ppo.out_keys:
+        torch.testing.assert_close(out[key], ppo_out[key])
+    torch.testing.assert_close(out["loss_bc"], 0.5 * bc_out["bc_loss_unweighted"])  # strength 0.5 at step 0
+    groups = composite.param_groups()
+    ids = {key: [id(p) for p in groups[key]] for key in ("loss_bc", "loss_objective", "loss_entropy")}
+    assert ids["loss_bc"] == ids["loss_objective"] == ids["loss_entropy"]  # one actor, one optimiser
 
 
 def test_outputs_are_the_union_with_coefficients_applied():
