@@ -1,6 +1,7 @@
 """Human sources behind one interface: ``act(td) -> (action [B, A], intervene [B, 1])``, ``reset(mask)``."""
 
 from codriver.collectors.humans.base import Expert, HumanSource, compose_action
+from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, Rate
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
 from codriver.collectors.humans.simulated import AnyTrigger, DeviationTrigger, SimulatedHuman, StateTrigger
@@ -8,14 +9,18 @@ from codriver.collectors.humans.simulated import AnyTrigger, DeviationTrigger, S
 __all__ = [
     "AnyTrigger",
     "DeviationTrigger",
+    "DriverParams",
     "Expert",
+    "HumanPopulation",
     "HumanSource",
     "KeyboardHuman",
     "KeyboardWindow",
+    "PopulationRanges",
     "Rate",
     "RecordedHuman",
     "SimulatedHuman",
     "StateTrigger",
     "compose_action",
+    "sample_drivers",
     "split_episodes",
 ]
