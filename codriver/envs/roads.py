@@ -289,8 +289,8 @@ def bezier_open_road(rng: np.random.Generator, *, length_m=(300.0, 1000.0), widt
     its tangent turned by up to ``max_turn_rad`` from the previous one; handles are random fractions
     of the chord. The path is cut at a length drawn from ``length_m`` and resampled every ``ds_m``;
     draws with curves tighter than ``min_radius_m`` or parts that come back closer than the road
-    width plus ``margin_m`` are rejected (RuntimeError after ``max_tries``). The total width is drawn
-    from ``width_m`` (two lanes, split equally left and right of the centre line).
+    width plus ``margin_m`` are rejected (RuntimeError after ``max_tries``). The total width is
+    drawn from ``width_m`` (two lanes, split equally left and right of the centre line).
     """
     target_m = _uniform(rng, length_m, "length_m")
     half_w = 0.5 * _uniform(rng, width_m, "width_m")
@@ -321,8 +321,8 @@ def bezier_open_road(rng: np.random.Generator, *, length_m=(300.0, 1000.0), widt
             continue
         cut = int(np.searchsorted(s, target_m))
         frac = (target_m - s[cut - 1]) / (s[cut] - s[cut - 1])
-        dense = np.concatenate([dense[:cut], dense[cut - 1] + frac * (dense[cut] - dense[cut - 1])
-                                [None]])
+        end = dense[cut - 1] + frac * (dense[cut] - dense[cut - 1])
+        dense = np.concatenate([dense[:cut], end[None]])
         widths = np.full(len(dense), half_w)
         line = resample_polyline(Polyline(dense, widths, widths, False), ds_m)
         reason = check_road(line, min_radius_m, margin_m, ds_m)
