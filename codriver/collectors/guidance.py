@@ -90,8 +90,8 @@ class HumanGuidance(TensorDictModuleBase):
                 "to the Collector) nor 'episode'"
             )
         episode = episode.reshape(-1)
-        if self._last_episode is None or self._last_episode.shape != episode.shape:
-            starts = torch.ones_like(episode, dtype=torch.bool)
+        if self._last_episode is None:  # a fresh source starts every slot itself; a loaded one resumes
+            starts = torch.zeros_like(episode, dtype=torch.bool)
         else:
             starts = episode != self._last_episode
         self._last_episode = episode.clone()

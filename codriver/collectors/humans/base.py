@@ -111,7 +111,8 @@ class HumanSource(abc.ABC):
     def load_state_dict(self, state: dict) -> None:
         if state["batch_size"] is None:
             return
-        self._allocate(state["batch_size"], self.device or torch.device("cpu"))
+        saved = next(iter(state["state"].values()), None)
+        self._allocate(state["batch_size"], self.device or (saved.device if saved is not None else torch.device("cpu")))
         if state["generator"] is not None:
             self.generator.set_state(state["generator"])
         for name, value in state["state"].items():
