@@ -160,6 +160,7 @@ class MCAPExperiment:
         self._flusher = threading.Thread(target=self._flush_periodically, args=(flush_every_s,),
                                          name=f"mcap-flush:{path.name}", daemon=True)
         self._flusher.start()
+        atexit.register(self.finish)  # normal exit, uncaught exception, Ctrl-C, SIGTERM (as SystemExit)
 
     def _carry_over(self, previous: Path, resume_step: int) -> None:
         """Copy the previous file's records, dropping scalars logged after ``resume_step``."""
@@ -231,6 +232,7 @@ class MCAPExperiment:
             self._file.flush()
             os.fsync(self._file.fileno())
             self._file.close()
+        atexit.unregister(self.finish)
         if self._flusher is not threading.current_thread():
             self._flusher.join()
 
@@ -257,7 +259,6 @@ class MCAPLogger(Logger):
         self._options = dict(flush_every_s=flush_every_s, chunk_size=chunk_size, compression=compression,
                              resume_step=resume_step, overwrite=overwrite)
         super().__init__(exp_name=exp_name, log_dir=str(log_dir))
-        atexit.register(self.experiment.finish)
         if handle_sigterm:
             install_sigterm_exit()
         self._write_run_metadata(resume_step)

@@ -174,28 +174,38 @@ def test_resume_keeps_scalars_up_to_the_checkpoint_and_continues_the_same_channe
     assert not (tmp_path / "run.mcap.prev").exists()
 
 
-_CHILD = textwrap.dedent("""
-    import os, signal, sys, time
+_ENDINGS = textwrap.dedent("""
+    # One interpreter imports the logger once, then forks a child per ending (cheaper than a
+    # fresh interpreter per case); each child exits the way a training run would.
+    import json, os, signal, sys, time
     from codriver.logger import MCAPLogger
-    logger = MCAPLogger("run", sys.argv[1], flush_every_s=60)
-    for k in range(100):
-        logger.log_scalar("train/loss", float(k), step=k)
-    ending = sys.argv[2]
-    if ending == "exception":
-        raise RuntimeError("boom")
-    os.kill(os.getpid(), signal.SIGTERM)
-    time.sleep(10)
+    codes = {}
+    for ending in ("SIGTERM", "SIGINT", "exception"):
+        pid = os.fork()
+        if pid == 0:
+            sys.stderr = open(os.devnull, "w")  # the child's traceback is expected
+            logger = MCAPLogger("run", os.path.join(sys.argv[1], ending), flush_every_s=60)
+            for k in range(100):
+                logger.log_scalar("train/loss", float(k), step=k)
+            if ending == "exception":
+                raise RuntimeError("boom")
+            os.kill(os.getpid(), getattr(signal, ending))
+            time.sleep(10)
+        _, status = os.waitpid(pid, 0)
+        codes[ending] = os.waitstatus_to_exitcode(status)
+    print(json.dumps(codes))
 """)
 
 
-@pytest.mark.parametrize("ending, returncode", [("SIGTERM", 143), ("exception", 1)])
-def test_sigterm_and_exceptions_leave_a_finished_file(tmp_path, ending, returncode):
-    proc = subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path), ending], capture_output=True, timeout=60)
-    assert proc.returncode == returncode, proc.stderr.decode()
-    stream = RecordStream(tmp_path / "run.mcap")
-    assert sum(1 for _ in stream) > 0 and stream.finished
-    with open(tmp_path / "run.mcap", "rb") as f:
-        assert make_reader(f).get_summary().statistics.message_count == 100
+def test_sigterm_ctrl_c_and_exceptions_leave_a_finished_file(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", _ENDINGS, str(tmp_path)], capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert json.loads(proc.stdout) == {"SIGTERM": 143, "SIGINT": -2, "exception": 1}
+    for ending in ("SIGTERM", "SIGINT", "exception"):
+        stream = RecordStream(tmp_path / ending / "run.mcap")
+        assert sum(1 for _ in stream) > 0 and stream.finished, ending
+        with open(tmp_path / ending / "run.mcap", "rb") as f:
+            assert make_reader(f).get_summary().statistics.message_count == 100
 
 
 def test_git_revision(tmp_path):
