@@ -42,8 +42,8 @@ class ScenarioConfig:
     """The lidar tests edge segments from this far behind the car's road index ..."""
     lidar_ahead_m: float = 0.0
     """... to this far ahead (0: lidar_range_m). Hits beyond the window are not seen."""
-    frenet_window: int = 8
-    """Vertices searched either side of the last road index by the Frenet projection."""
+    frenet_window: int = 16
+    """Vertices around the last road index searched by the Frenet projection (about +-15 m)."""
     road_bank_size: int = 64
     """Procedural roads in the bank (each reset draws one)."""
     road_bank_seed: int = 0
@@ -62,7 +62,7 @@ class ScenarioConfig:
 class RaceConfig(ScenarioConfig):
     """Race scenario (race paper 004): a closed track, laps, progress reward."""
 
-    track: Optional[str] = "oval"
+    track: Optional[str] = "grand_prix"
     """Built-in track name or path of a track CSV; None drives the procedural circuit bank."""
     laps: int = 1
     """Lap goal: the episode finishes (truncated, finish reward) after this many laps."""

@@ -31,14 +31,14 @@ TOR_TIME_SCALE_S = 10.0
 
 
 def window_vertices(start: torch.Tensor, width: int, n_points: torch.Tensor,
-                    closed: torch.Tensor) -> torch.Tensor:
-    """[B, width] vertex indices start, start+1, ...: wrapped modulo ``n_points`` on closed roads,
+                    closed: torch.Tensor, stride: int = 1) -> torch.Tensor:
+    """[B, width] vertex indices start, start+stride, ...: wrapped modulo ``n_points`` on closed roads,
     clamped to [0, n_points - 1] on open ones (so a window past an open road's end repeats its last
     vertex, and the segments there have zero length).
 
     start: [B] int64 (may be negative); n_points: [B] int64; closed: [B] bool.
     """
-    idx = start[:, None] + torch.arange(width, device=start.device)
+    idx = start[:, None] + stride * torch.arange(width, device=start.device)
     n = n_points[:, None]
     return torch.where(closed[:, None], torch.remainder(idx, n),
                        torch.minimum(idx.clamp_min(0), n - 1))

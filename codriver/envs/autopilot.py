@@ -1,0 +1,130 @@
+"""The thesis' rudimentary autopilot (RAVAI, seed 002 section 4.5), batched; also a simple expert.
+
+RAVAI steers toward "an object [that follows] the vertex points path", so the car follows the
+road smoothly without visiting every vertex: here the object is the centre-line point
+``lookahead`` metres ahead of the car's foot point and the steering is pure pursuit toward it.
+"The accelerator is controlled by limiting the car's speed within a minimum and maximum range":
+engaged below the band, released above it, held in between (hysteresis). To drive a race car at
+race speeds as well, the band's top is capped by a curvature speed profile previewed ahead
+(corner speed sqrt(a_lat / |kappa|) plus braking distance), and the brake is applied above it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from codriver.envs.frenet import point_at_s
+from codriver.envs.roads import RoadBank
+from codriver.envs.sensors import gather_window, window_vertices
+from codriver.envs.vehicle import VehicleParams, VehicleState
+from codriver.keys import ACTION
+
+
+@dataclass(frozen=True)
+class AutopilotParams:
+    """Gains and limits of the autopilot (defaults: the thesis' road car at a constant speed)."""
+
+    lookahead_m: float = 10.0
+    """Distance of the followed point ahead of the car's foot point, m ..."""
+    lookahead_time_s: float = 0.0
+    """... plus this many seconds at the current speed."""
+    speed_min_mps: float = 12.0
+    speed_max_mps: float = 14.0
+    """Speed band: accelerator engaged below the minimum, released above the maximum."""
+    throttle_gain_per_mps: float = 1.0
+    """Accelerator position per m/s below the top of the band (1 = full 1 m/s below)."""
+    lateral_accel_mps2: float = 4.0
+    """Corner speed limit sqrt(a_lat / |curvature|) of the previewed road."""
+    brake_decel_mps2: float = 4.0
+    """Deceleration assumed to reach a previewed corner's speed."""
+    brake_gain_per_mps: float = 0.3
+    """Brake pedal per m/s above the speed limit."""
+    preview_m: float = 80.0
+    preview_points: int = 32
+    traction_slip: float = 0.0
+    """If > 0, accelerator and brake are eased off linearly as a wheel's spin or lock slip ratio
+    approaches this (a driver's traction control and threshold braking; 0 = off)."""
+
+
+RACE_EXPERT = AutopilotParams(lookahead_m=8.0, lookahead_time_s=0.35, speed_min_mps=88.0,
+                              speed_max_mps=90.0, throttle_gain_per_mps=0.5,
+                              lateral_accel_mps2=8.0, brake_decel_mps2=6.0,
+                              brake_gain_per_mps=0.5, preview_m=320.0, preview_points=40,
+                              traction_slip=0.12)
+"""The autopilot adapted to race speeds (a simple expert for the race scenario)."""
+
+
+class Autopilot:
+    """The autopilot on one road bank and car: ``autopilot(road_idx, vertex_idx, s_m, car,
+    throttle_on)`` -> (steer_cmd [-1, 1], throttle [0, 1], brake [0, 1], throttle_on), all [B].
+
+    road_idx, vertex_idx: [B] int64 bank row and Frenet segment of each car; s_m: [B] arc length
+    of its foot point; throttle_on: [B] bool, the speed band's hysteresis state. Pure given its
+    constants (it compiles inside the env step).
+    """
+
+    def __init__(self, bank: RoadBank, params: VehicleParams, ap: AutopilotParams = AutopilotParams()):
+        self.bank, self.params, self.ap = bank, params, ap
+        ds_min = float(bank.ds_m.min())
+        self.preview_stride = max(1, int(round(ap.preview_m / ap.preview_points / ds_min)))
+
+    def speed_limit_ahead(self, road_idx: torch.Tensor, vertex_idx: torch.Tensor) -> torch.Tensor:
+        """[B] m/s: the highest speed from which every previewed vertex k (D_k ahead) can still be
+        reached at its corner speed, min_k sqrt(a_lat / |kappa_k| + 2 a_brake D_k)."""
+        bank, ap, stride = self.bank, self.ap, self.preview_stride
+        idx = window_vertices(vertex_idx, ap.preview_points, bank.n_points[road_idx],
+                              bank.closed[road_idx], stride)
+        kappa = gather_window(bank.curvature_1pm, road_idx, idx).abs().clamp_min(1e-4)
+        steps = stride * torch.arange(ap.preview_points, device=road_idx.device)
+        dist = steps[None, :] * bank.ds_m[road_idx][:, None]
+        return torch.sqrt(ap.lateral_accel_mps2 / kappa + 2.0 * ap.brake_decel_mps2 * dist).amin(-1)
+
+    def __call__(self, road_idx: torch.Tensor, vertex_idx: torch.Tensor, s_m: torch.Tensor,
+                 car: VehicleState, throttle_on: torch.Tensor):
+        ap, params = self.ap, self.params
+        speed = torch.sqrt(car.vx_mps * car.vx_mps + car.vy_mps * car.vy_mps)
+        lookahead = ap.lookahead_m + ap.lookahead_time_s * speed
+        tx, ty, _, _ = point_at_s(self.bank, road_idx, s_m + lookahead)
+        dx, dy = tx - car.x_m, ty - car.y_m
+        c, s = torch.cos(car.yaw_rad), torch.sin(car.yaw_rad)
+        ahead, left = c * dx + s * dy, c * dy - s * dx
+        dist2 = (ahead * ahead + left * left).clamp_min(1e-6)
+        # Pure pursuit: the arc through the target point has curvature 2 * left / dist^2.
+        steer_rad = torch.atan(params.wheelbase_m * 2.0 * left / dist2)
+        steer_cmd = (steer_rad / params.max_steer_rad).clamp(-1.0, 1.0)
+        top = self.speed_limit_ahead(road_idx, vertex_idx).clamp(max=ap.speed_max_mps)
+        bottom = top - (ap.speed_max_mps - ap.speed_min_mps)
+        throttle_on = torch.where(speed < bottom, True, torch.where(speed > top, False, throttle_on))
+        throttle = torch.where(throttle_on, (ap.throttle_gain_per_mps * (top - speed)).clamp(0.0, 1.0),
+                               0.0)
+        brake = (ap.brake_gain_per_mps * (speed - top)).clamp(0.0, 1.0)
+        if ap.traction_slip > 0:
+            r, ground = params.wheel_radius_m, car.vx_mps.clamp_min(3.0)
+            spin = (torch.maximum(car.omega_front_radps, car.omega_rear_radps) * r - car.vx_mps) / ground
+            lock = (car.vx_mps - torch.minimum(car.omega_front_radps, car.omega_rear_radps) * r) / ground
+            throttle = throttle * (1.0 - spin / ap.traction_slip).clamp(0.0, 1.0)
+            brake = brake * (1.0 - lock / ap.traction_slip).clamp(0.0, 1.0)
+        return steer_cmd, throttle, brake, throttle_on
+
+
+class AutopilotPolicy:
+    """The autopilot as a (privileged) policy of a ``DrivingEnv``: ``policy(td)`` writes the
+    "action" the autopilot chooses for the env's current cars, in the env's action layout.
+
+    It reads the env's internal state (pose, road index), not the observation: a simple expert
+    for demonstrations, demos and tests. The speed band's hysteresis lives in the policy.
+    """
+
+    def __init__(self, env, ap: AutopilotParams = RACE_EXPERT):
+        scenario = env.scenario
+        self.env, self.autopilot = env, Autopilot(scenario.bank, scenario.params, ap)
+        self.throttle_on = torch.zeros(env.batch_size, dtype=torch.bool, device=env.device)
+
+    def __call__(self, tensordict):
+        drive = self.env.drive_state
+        steer, throttle, brake, self.throttle_on = self.autopilot(
+            drive.road_idx, drive.vertex_idx, drive.s_m, drive.vehicle, self.throttle_on)
+        tensordict.set(ACTION, self.env.scenario.layout_action(steer, throttle, brake))
+        return tensordict

@@ -1,0 +1,155 @@
+"""DrivingEnv: the TorchRL ``EnvBase`` around a scenario's pure step and reset functions.
+
+Wiring only: specs, action checks, per-slot seeding and episode counters, masked resets, and
+packing the scenario's ``StepResult`` into TensorDicts. With ``compile_step=True`` the pure
+functions are wrapped by ``torch.compile`` (fullgraph); TorchRL's bookkeeping stays outside.
+
+Random numbers are counter-based (``rng.slot_uniform``): slot i of an env seeded s draws from
+stream s + i, episode by episode, so a batch of B envs runs exactly like B batch-1 envs seeded
+s, s + 1, ..., s + B - 1, and a reset draws the same road and start whatever else resets with it.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from codriver.envs.rng import slot_streams
+from codriver.envs.scenarios import Scenario
+from codriver.keys import ACTION, DONE, EPISODE, INFO, OBSERVATION, REWARD, REWARD_TERMS, TERMINATED, TRUNCATED
+
+
+class DrivingEnv(EnvBase):
+    """B cars of one scenario, stepped as tensors (``batch_size=[B]``, any device).
+
+    Output keys per step: ``observation`` [B, F] float32 (layout: ``observation_names()``),
+    ``episode`` [B, 1] int64 (episodes started in the slot, from 0), ("reward_terms", name) [B, 1],
+    ("info", name) [B, ...], ``reward``, ``done``, ``terminated``, ``truncated`` [B, 1].
+    Actions: [B, A] in the scenario's layout (``action_names``); out-of-range values are clipped
+    to the spec bounds, non-finite values raise naming the slots.
+
+    Args:
+        scenario: a ``RaceScenario`` or ``TorScenario`` (see ``make_env``).
+        batch_size: B.
+        seed: slot i draws from stream ``seed + i``.
+        compile_step: ``torch.compile`` the scenario's step and reset functions.
+    """
+
+    def __init__(self, scenario: Scenario, *, batch_size: int, seed: int = 0,
+                 compile_step: bool = False):
+        device = scenario.bank.device
+        super().__init__(device=device, batch_size=torch.Size([batch_size]))
+        self.scenario = scenario
+        n, a = batch_size, len(scenario.action_names)
+        self.observation_spec = Composite(
+            {OBSERVATION: Unbounded(shape=(n, len(scenario.observation_names())), device=device),
+             EPISODE: Unbounded(shape=(n, 1), dtype=torch.int64, device=device),
+             REWARD_TERMS: Composite({name: Unbounded(shape=(n, 1), device=device)
+                                      for name in scenario.default_weights}, shape=(n,), device=device),
+             INFO: Composite({name: Unbounded(shape=(n, *shape), dtype=dtype, device=device)
+                              for name, (shape, dtype) in scenario.info_shapes().items()},
+                             shape=(n,), device=device)},
+            shape=(n,), device=device)
+        self.action_spec = Bounded(low=scenario.action_low.expand(n, a), high=scenario.action_high.expand(n, a),
+                                   shape=(n, a), device=device)
+        self.reward_spec = Unbounded(shape=(n, 1), device=device)
+        self.done_spec = Composite(
+            {key: Categorical(2, shape=(n, 1), dtype=torch.bool, device=device)
+             for key in (DONE, TERMINATED, TRUNCATED)}, shape=(n,), device=device)
+        self._streams = slot_streams(seed, n, device)
+        self._episode = torch.full((n,), -1, dtype=torch.int64, device=device)
+        self._step_fn, self._reset_fn = scenario.step, self._reset_rows
+        if compile_step:
+            self._step_fn = torch.compile(scenario.step, fullgraph=True, dynamic=False)
+            self._reset_fn = torch.compile(self._reset_rows, fullgraph=True, dynamic=True)
+        self._drive, self._task, obs, info = self._reset_rows(self._streams, self._episode)
+        self._obs, self._info = obs, info
+
+    # -- public helpers -------------------------------------------------------------------------
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        return self.scenario.action_names
+
+    def observation_names(self) -> list[str]:
+        return self.scenario.observation_names()
+
+    def observation_layout(self) -> dict[str, slice]:
+        return self.scenario.observation_layout()
+
+    @property
+    def drive_state(self):
+        """The current ``DriveState`` [B] (car, road index, Frenet coordinates, progress)."""
+        return self._drive
+
+    @property
+    def task_state(self):
+        """The scenario's own state [B] (``RaceState`` or ``TorState``)."""
+        return self._task
+
+    # -- EnvBase --------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is not None:
+            self._streams = slot_streams(seed, self.batch_size[0], self.device)
+            self._episode = torch.full_like(self._episode, -1)
+
+    def _reset_rows(self, stream, episode):
+        drive, task = self.scenario.reset(stream, episode)
+        obs = self.scenario.observe(drive, task)
+        if self.scenario.name == "tor":
+            zeros = torch.zeros(stream.shape[0], len(self.action_names), device=stream.device)
+            info = self.scenario.info(drive, task, zeros)
+        else:
+            info = self.scenario.info(drive, task)
+        return drive, task, obs, info
+
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        n = self.batch_size[0]
+        if tensordict is not None and "_reset" in tensordict.keys():
+            rows = tensordict.get("_reset").reshape(n).nonzero().squeeze(-1)
+        else:
+            rows = torch.arange(n, device=self.device)
+        episode = self._episode.index_put((rows,), self._episode[rows] + 1)
+        drive, task, obs, info = self._reset_fn(self._streams[rows], episode[rows])
+        # Out of place: tensors handed out earlier (rollouts keep them) must not change.
+        self._episode = episode
+        self._drive, self._task = self._drive.clone(), self._task.clone()
+        self._drive[rows], self._task[rows] = drive, task
+        self._obs = self._obs.index_put((rows,), obs)
+        self._info = {k: v.index_put((rows,), info[k]) for k, v in self._info.items()}
+        zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        return TensorDict({
+            OBSERVATION: self._obs, EPISODE: self._episode[:, None],
+            REWARD_TERMS: {name: torch.zeros(n, 1, device=self.device)
+                           for name in self.scenario.default_weights},
+            INFO: self._pack_info(self._info), DONE: zeros, TERMINATED: zeros.clone(),
+            TRUNCATED: zeros.clone()}, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = self._checked_action(tensordict.get(ACTION))
+        self._drive, self._task, res = self._step_fn(self._drive, self._task, action)
+        self._obs, self._info = res.observation, res.info
+        terminated, truncated = res.terminated[:, None], res.truncated[:, None]
+        return TensorDict({
+            OBSERVATION: res.observation, EPISODE: self._episode[:, None],
+            REWARD: res.reward[:, None],
+            REWARD_TERMS: {name: value[:, None] for name, value in res.terms.items()},
+            INFO: self._pack_info(res.info), DONE: terminated | truncated, TERMINATED: terminated,
+            TRUNCATED: truncated}, batch_size=self.batch_size, device=self.device)
+
+    # -- internals ------------------------------------------------------------------------------
+    def _checked_action(self, action: torch.Tensor) -> torch.Tensor:
+        want = (self.batch_size[0], len(self.action_names))
+        if action.shape != want:
+            raise ValueError(f"action must have shape {list(want)} (batch, {'/'.join(self.action_names)}), "
+                             f"got {list(action.shape)}")
+        finite = torch.isfinite(action).all(-1)
+        if not bool(finite.all()):
+            slots = (~finite).nonzero().squeeze(-1).tolist()
+            raise ValueError(f"non-finite (NaN or inf) action in env slot(s) {slots}")
+        return action.to(torch.float32)
+
+    @staticmethod
+    def _pack_info(info: dict) -> dict:
+        return {k: v[:, None] if v.ndim == 1 else v for k, v in info.items()}
