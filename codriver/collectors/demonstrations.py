@@ -13,6 +13,7 @@ the rest.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import math
@@ -26,6 +27,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 import codriver
+from codriver.keys import INFO
 
 DATA_DIR = "data"
 METADATA_FILE = "metadata.json"
@@ -52,9 +54,10 @@ def save_demonstrations(
     """Write ``demos`` (a [B, T] or [N] rollout) memory-mapped under ``path``, with ``metadata``.
 
     ``metadata`` must name ``driver`` and ``scenario``; anything else JSON-serialisable may join
-    them (e.g. ``roads``: road ids or the track file, ``participant``: demographics). Added
-    automatically: ``recorded_utc``, ``codriver_version``, ``git_revision``, ``batch_size``,
-    ``num_frames``, ``keys`` (dtype and shape of every stored entry) and ``format_version``.
+    them (e.g. ``track``: the track file, ``participant``: demographics). Added automatically:
+    ``recorded_utc`` (unless given), ``codriver_version``, ``git_revision``, ``batch_size``,
+    ``num_frames``, ``keys`` (dtype and shape of every stored entry), ``road_ids`` (the roads
+    driven, when the rollout carries ``("info", "road_id")``) and ``format_version``.
     """
     path = Path(path)
     missing = [name for name in REQUIRED_METADATA if name not in metadata]
@@ -79,6 +82,9 @@ def save_demonstrations(
         },
         "format_version": FORMAT_VERSION,
     }
+    road_id = demos.get((INFO, "road_id"), None)
+    if road_id is not None:
+        record["road_ids"] = torch.unique(road_id).tolist()
     text = json.dumps(record, indent=2, sort_keys=True)  # fails before anything is written
     path.mkdir(parents=True, exist_ok=True)
     demos.memmap(path / DATA_DIR)
@@ -135,8 +141,9 @@ def record_demonstrations(
     goes, and is stored as [B, T]. ``expert_policy`` is any TensorDict policy: an expert, a
     ``HumanGuidance`` around an agent (a guided session, which stores J), or
     ``HumanGuidance(NeutralPolicy(spec), human)`` for a human driving alone (give the env an
-    ``InitTracker`` so the human sees episode starts). Returns what ``load_demonstrations(path)``
-    returns.
+    ``InitTracker`` or an ``"episode"`` counter so the human sees episode starts). For a
+    codriver ``DrivingEnv`` the metadata gains ``scenario`` and ``env_config`` (the scenario's
+    config fields) unless given. Returns what ``load_demonstrations(path)`` returns.
     """
     if n_frames < 1:
         raise ValueError(f"record_demonstrations: n_frames must be >= 1, got {n_frames}")
@@ -146,6 +153,9 @@ def record_demonstrations(
         demos = env.rollout(steps, expert_policy, break_when_any_done=False)
     if demos.batch_dims == 1:  # an unbatched env gives [T]
         demos = demos.unsqueeze(0)
+    scenario = getattr(getattr(env, "base_env", env), "scenario", None)
+    if scenario is not None:
+        metadata = {"scenario": scenario.name, "env_config": dataclasses.asdict(scenario.cfg), **metadata}
     save_demonstrations(demos, path, metadata, overwrite=overwrite)
     return load_demonstrations(path)
 

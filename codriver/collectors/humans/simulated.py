@@ -167,9 +167,7 @@ class SimulatedHuman(HumanSource):
         pending = torch.where(takeover, -1, torch.where(pending > 0, pending - 1, pending))
 
         elapsed = state["elapsed_steps"] + 1
-        allowed = self._within_budget(state["used_steps"], elapsed)
-        intervening = intervening & allowed
-        pending = torch.where(allowed, pending, -1)
+        intervening = intervening & self._within_budget(state["used_steps"], elapsed)
 
         state.update(
             pending=pending,
