@@ -146,7 +146,7 @@ class MCAPExperiment:
         if resume_step is not None and path.exists():
             os.replace(path, previous)
         self._pid = os.getpid()
-        self._file = open(path, "wb")
+        self._file = open(path, "wb")  # noqa: SIM115 (open until finish(), which closes it)
         self.writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
         self.writer.start(profile="", library="codriver")
         self._lock = threading.RLock()
@@ -184,6 +184,7 @@ class MCAPExperiment:
     def channel(self, topic: str, schema_name: str, schema: bytes, schema_encoding: str = "jsonschema",
                 message_encoding: str = "json") -> int:
         with self._lock:
+            self._check_open()
             cid = self._channels.get(topic)
             if cid is None:
                 key = (schema_name, schema_encoding, schema)
@@ -193,22 +194,27 @@ class MCAPExperiment:
                 cid = self._channels[topic] = self.writer.register_channel(topic, message_encoding, sid)
             return cid
 
+    def _check_open(self) -> None:
+        if self.finished:
+            raise RuntimeError(f"MCAPLogger: {self.path} is already finished; nothing more can be written")
+
     def write(self, topic: str, channel_id: int, data: bytes, log_time_ns: int | None = None) -> None:
         t = time.time_ns() if log_time_ns is None else int(log_time_ns)
         with self._lock:
-            if self.finished:
-                raise RuntimeError(f"MCAPLogger: {self.path} is already finished; no more messages can be written")
+            self._check_open()
             self.writer.add_message(channel_id, log_time=t, publish_time=t, data=data,
                                     sequence=self.message_counts.get(topic, 0))
             self.message_counts[topic] = self.message_counts.get(topic, 0) + 1
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         with self._lock:
+            self._check_open()
             self.writer.add_metadata(name, dict(data))
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         now = time.time_ns()
         with self._lock:
+            self._check_open()
             self.writer.add_attachment(create_time=now, log_time=now, name=name, media_type=media_type, data=data)
 
     def _flush_periodically(self, every_s: float) -> None:

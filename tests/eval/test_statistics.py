@@ -55,8 +55,9 @@ def test_two_proportion_z_test_by_hand():
     assert r.p_value == pytest.approx(0.02846, abs=1e-5)
     half = 1.959964 * math.sqrt(0.45 * 0.55 / 100 + 0.3 * 0.7 / 100)
     assert (r.ci_low, r.ci_high) == pytest.approx((0.15 - half, 0.15 + half), abs=1e-6)
-    assert two_proportion_z_test(45, 100, 30, 100, alternative="greater").p_value == pytest.approx(0.02846 / 2, abs=1e-5)
-    assert two_proportion_z_test(45, 100, 30, 100, alternative="less").p_value == pytest.approx(1 - 0.02846 / 2, abs=1e-5)
+    greater = two_proportion_z_test(45, 100, 30, 100, alternative="greater")
+    less = two_proportion_z_test(45, 100, 30, 100, alternative="less")
+    assert (greater.p_value, less.p_value) == pytest.approx((0.02846 / 2, 1 - 0.02846 / 2), abs=1e-5)
     same = two_proportion_z_test(10, 10, 20, 20)
     assert (same.statistic, same.p_value) == (0.0, 1.0)
     with pytest.raises(ValueError, match="successes2=21 of n=20"):

@@ -14,7 +14,8 @@ from mcap.reader import make_reader
 from tensordict import TensorDict
 from torchrl.record.loggers import Logger
 
-from codriver.logger import MCAPLogger, git_revision, install_sigterm_exit, read_attachments, read_messages, read_metadata, read_scalars
+from codriver.logger import (MCAPLogger, git_revision, install_sigterm_exit, read_attachments, read_messages,
+                             read_metadata, read_scalars)
 from codriver.logger.reader import RecordStream, schema_names
 
 
@@ -82,6 +83,9 @@ def test_bad_values_and_names_are_rejected_with_the_metric_named(tmp_path):
     logger.shutdown()
     with pytest.raises(RuntimeError, match="already finished"):
         logger.log_scalar("train/z", 1.0)
+    with pytest.raises(RuntimeError, match="already finished"):
+        logger.log_hparams({"a": 1})
+    logger.shutdown()  # idempotent
 
 
 def test_step_defaults_to_the_count_on_the_topic(tmp_path):

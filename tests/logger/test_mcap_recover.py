@@ -5,6 +5,7 @@ import sys
 import textwrap
 
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from codriver.logger import MCAPLogger, read_metadata, read_scalars, recover_mcap
@@ -31,7 +32,7 @@ def test_killed_writer_is_recovered_with_every_flushed_message(tmp_path):
     proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(tmp_path)], capture_output=True, timeout=60)
     assert proc.returncode == -9, proc.stderr.decode()
     killed = tmp_path / "run.mcap"
-    with open(killed, "rb") as f, pytest.raises(Exception):
+    with open(killed, "rb") as f, pytest.raises(McapError):
         make_reader(f).get_summary()  # no footer: the seeking reader cannot open it
 
     report = recover_mcap(killed, tmp_path / "fixed.mcap")

@@ -16,10 +16,10 @@ class _Tty(io.StringIO):
 
 def test_silent_when_not_a_tty_and_logs_the_figures_instead(caplog):
     out = io.StringIO()
-    with caplog.at_level(logging.INFO, logger="codriver.train"):
-        with TrainProgress(1000, file=out, log_every_s=0.0) as progress:
-            assert not progress.enabled
-            progress.update(100, ret=torch.tensor(12.25), loss_actor=0.5)
+    with caplog.at_level(logging.INFO, logger="codriver.train"), \
+            TrainProgress(1000, file=out, log_every_s=0.0) as progress:
+        assert not progress.enabled
+        progress.update(100, ret=torch.tensor(12.25), loss_actor=0.5)
     assert out.getvalue() == ""
     assert caplog.messages[-1].startswith("frames 100/1000 (10%) fps ")
     assert caplog.messages[-1].endswith("ret 12.25 loss_actor 0.5")

@@ -45,7 +45,7 @@ def test_topics_schemas_and_every_message_valid_against_its_schema(tmp_path):
         reader = make_reader(f)
         summary = reader.get_summary()  # finished and indexed
         assert summary.statistics.message_count == 2 * (2 + 3 * 20)
-        for schema, channel, message in reader.iter_messages():
+        for schema, _, message in reader.iter_messages():
             jsonschema.validate(json.loads(message.data), json.loads(schema.data))
     assert read_metadata(path)["evaluation"] == {"step": "1", "episodes": "2", "cars": "1", "dt_s": "0.1"}
 
