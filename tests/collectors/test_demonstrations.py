@@ -110,3 +110,28 @@ def test_save_refuses_incomplete_metadata_and_overwrites_only_when_asked(tmp_pat
     with pytest.raises(TypeError):
         save_demonstrations(demos, tmp_path / "b", {**METADATA, "when": object()})
     assert not (tmp_path / "b").exists()  # nothing written for metadata that cannot be stored
+
+
+def test_take_over_demonstrations_of_a_driver_population(tmp_path):
+    """The thesis' data set (002, §4.6.1): participants drive after the TOR; J marks their steps."""
+    from codriver.collectors import HumanPopulation, PopulationRanges
+    from codriver.collectors.humans.experts import AutopilotExpert
+    from codriver.envs import make_env
+
+    env = make_env("tor", batch_size=3, seed=2, road_bank_size=4, tor_min_fraction=0.02, tor_max_fraction=0.04)
+    population = HumanPopulation(AutopilotExpert(env).path_follower, "accelerate_brake",
+                                 ranges=PopulationRanges(reaction_median_s=(0.4, 0.8)), num_drivers=3, seed=5)
+    session = HumanGuidance(NeutralPolicy(env.action_spec_unbatched), population)
+    metadata = {"driver": "synthetic population", "population": population.describe()}
+    demos, stored = record_demonstrations(env, session, 3 * 90, tmp_path / "tor", metadata)
+    assert stored["scenario"] == "tor" and stored["env_config"]["tor_max_fraction"] == 0.04
+    assert stored["road_ids"] == torch.unique(demos["info", "road_id"]).tolist()
+    assert stored["population"]["drivers"]["steering_gain"] == population.drivers.steering_gain.tolist()
+    assert demos.batch_size == (3, 90)
+    human_steps = demos[HUMAN_INTERVENE].squeeze(-1)
+    assert human_steps.any(1).all() and (demos["info", "tor_issued"].squeeze(-1) | ~human_steps).all()
+    # what drove the car after the TOR is the participant's action (the env reports it)
+    executed = demos[NEXT, "info", "executed_action"][human_steps]
+    assert torch.allclose(executed, demos[ACTION][human_steps])
+    pairs = demos[human_steps]  # (observation, action) pairs for BC / GAIL
+    assert pairs[OBSERVATION].shape == (int(human_steps.sum()), env.observation_spec[OBSERVATION].shape[-1])

@@ -1,5 +1,7 @@
 """HumanGuidance: Hug-DRL eq. (2) on hand batches and inside a TorchRL Collector."""
 
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -141,3 +143,71 @@ def test_guidance_keeps_the_exploration_type_of_the_policy(lane_env, lane_expert
     assert not torch.allclose(random[AGENT_ACTION], reference)
     assert not deterministic[HUMAN_INTERVENE].any()
     assert torch.equal(random[ACTION], random[AGENT_ACTION])
+
+
+def test_guidance_in_a_collector_over_the_race_env_with_the_autopilot_as_expert():
+    from torchrl.collectors import Collector
+
+    from codriver.collectors.humans.experts import AutopilotExpert
+    from codriver.envs import make_env
+
+    env = make_env("race", batch_size=4, seed=0, start_speed_mps=25.0, random_start=True)
+    torch.manual_seed(0)
+    actor = TensorDictModule(
+        nn.Sequential(nn.Linear(env.observation_spec[OBSERVATION].shape[-1], 2), nn.Tanh()),
+        in_keys=[OBSERVATION], out_keys=[ACTION],
+    )
+    explore = TensorDictSequential(actor, AdditiveGaussianModule(spec=env.action_spec_unbatched, sigma_init=0.3,
+                                                                 sigma_end=0.3, annealing_num_steps=1))
+    track_position = ("info", "track_position")
+    delay = 2
+    human = SimulatedHuman(AutopilotExpert(env), StateTrigger(track_position, 0.3), delay_steps=delay,
+                           release_steps=5, budget_fraction=0.5, seed=0)
+    collector = Collector(env, HumanGuidance(explore, human), frames_per_batch=4 * 50, total_frames=4 * 100,
+                          auto_register_policy_transforms=True)
+    data = torch.cat(list(collector), dim=1)
+    collector.shutdown()
+    intervene = data[HUMAN_INTERVENE].squeeze(-1)
+    assert 0 < intervene.sum() < intervene.numel()
+    assert torch.equal(data[ACTION], torch.where(data[HUMAN_INTERVENE], data[HUMAN_ACTION], data[AGENT_ACTION]))
+    checked_starts = 0
+    for slot in range(4):
+        episode = data[EPISODE][slot, :, 0]
+        j = intervene[slot]
+        fired = data[track_position][slot, :, 0].abs() > 0.3
+        used, elapsed = 0, 0
+        for t in range(j.shape[0]):
+            if t > 0 and episode[t] != episode[t - 1]:
+                used, elapsed = 0, 0
+            elapsed, used = elapsed + 1, used + int(j[t])
+            assert used <= math.ceil(0.5 * elapsed), (slot, t)  # the budget holds at every step
+            starts = bool(j[t]) and (t == 0 or not j[t - 1] or episode[t] != episode[t - 1])
+            if starts and t >= delay and episode[t - delay] == episode[t]:
+                assert fired[t - delay], (slot, t)  # control came `delay` steps after a trigger
+                checked_starts += 1
+    assert checked_starts >= 4
+
+
+def test_a_resumed_human_continues_where_it_stopped():
+    generator = torch.Generator().manual_seed(0)
+    steps = [
+        TensorDict({EPISODE: torch.tensor([[0], [0], [t // 7]]), "danger": torch.rand(3, 1, generator=generator)}, [3])
+        for t in range(12)
+    ]
+
+    def make_human():
+        return SimulatedHuman(lambda td: torch.full((3, 2), 0.5), StateTrigger("danger", 0.6), delay_steps=3,
+                              release_steps=2, noise_std=0.1, budget_steps=5, seed=1)
+
+    def drive(guidance, tds):
+        return torch.stack([guidance(td.clone())[ACTION] for td in tds])
+
+    first = HumanGuidance(NeutralPolicy(SPEC), make_human())
+    drive(first, steps[:5])
+    saved = first.human.state_dict()
+    reference = drive(first, steps[5:])
+    resumed_human = make_human()
+    resumed_human.load_state_dict(saved)
+    resumed = HumanGuidance(NeutralPolicy(SPEC), resumed_human)
+    assert torch.equal(drive(resumed, steps[5:]), reference)
+    assert (reference != 0).any()

@@ -11,13 +11,17 @@ from torchrl.data import Bounded
 from codriver.collectors import (
     AnyTrigger,
     DeviationTrigger,
+    HumanGuidance,
     KeyboardHuman,
     KeyboardWindow,
+    NeutralPolicy,
+    PopulationRanges,
     RecordedHuman,
     SimulatedHuman,
     StateTrigger,
 )
-from codriver.collectors.humans import Rate, split_episodes
+from codriver.collectors.humans import HumanPopulation, Rate, sample_drivers, split_episodes
+from codriver.collectors.humans.population import sample_reaction_times
 from codriver.keys import ACTION, AGENT_ACTION, DONE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT
 
 DANGER = "danger"
@@ -270,3 +274,91 @@ def test_keyboard_window_delivers_key_events():
     figure.canvas.callbacks.process("key_release_event", KeyEvent("key_release_event", figure.canvas, key="right"))
     assert not human.act(TensorDict({}, [2]))[1].any()
     assert window.hud.get_text().startswith("agent")
+
+
+def test_population_sampling_is_reproducible_and_within_ranges():
+    ranges = PopulationRanges()
+    drivers = sample_drivers(2000, ranges, seed=11)
+    assert (sample_drivers(2000, ranges, seed=11) == drivers).all()
+    assert not torch.equal(sample_drivers(2000, ranges, seed=12).preferred_speed_mps, drivers.preferred_speed_mps)
+    for name in ("reaction_median_s", "preferred_speed_mps", "steering_gain", "speed_gain_per_mps", "noise_std"):
+        low, high = getattr(ranges, name)
+        values = getattr(drivers, name)
+        assert values.min() >= low and values.max() <= high, name
+        assert values.min() < low + 0.01 * (high - low) and values.max() > high - 0.01 * (high - low), name
+    with pytest.raises(ValueError, match="steering_gain"):
+        PopulationRanges(steering_gain=(1.2, 0.8))
+
+
+def test_reaction_times_are_lognormal_around_each_drivers_median():
+    ranges = PopulationRanges(reaction_median_s=(1.0, 2.5), reaction_log_sigma=0.35, reaction_limits_s=(0.3, 8.0))
+    median = torch.full((20000,), 1.6)
+    reaction = sample_reaction_times(median, ranges, torch.Generator().manual_seed(0))
+    assert reaction.min() >= 0.3 and reaction.max() <= 8.0
+    assert reaction.median().item() == pytest.approx(1.6, rel=0.02)
+    assert reaction.log().std().item() == pytest.approx(0.35, rel=0.03)
+
+
+def tor_td(issued, time_s, tor_time_s, speed_mps):
+    b = len(issued)
+    column = lambda values, dtype=torch.float32: torch.tensor(values, dtype=dtype).reshape(b, 1)  # noqa: E731
+    return TensorDict(
+        {
+            "info": {
+                "tor_issued": column(issued, torch.bool),
+                "time": column(time_s),
+                "tor_time": column(tor_time_s),
+                "speed": column(speed_mps),
+            }
+        },
+        [b],
+    )
+
+
+def test_population_driver_takes_over_after_its_reaction_time_and_drives_its_own_way():
+    follower = lambda td: (torch.full((td.batch_size[0],), 0.5), torch.full((td.batch_size[0],), 11.0))  # noqa: E731
+    ranges = PopulationRanges(noise_std=(0.0, 0.0), preferred_speed_mps=(10.0, 12.0))
+    human = HumanPopulation(follower, "accelerate_brake", ranges=ranges, num_drivers=3, seed=4)
+    dt, tor_step, speed = 0.05, 3, 10.5
+    first_control = []
+    for step in range(120):
+        time_s = step * dt
+        issued = [step >= tor_step] * 5
+        td = tor_td(issued, [time_s] * 5, [tor_step * dt if step >= tor_step else 0.0] * 5, [speed] * 5)
+        action, intervene = human.act(td)
+        first_control.append(intervene.squeeze(-1))
+    first_control = torch.stack(first_control).float().argmax(0)
+    reaction = human._state["reaction_time_s"]
+    expected = tor_step + torch.ceil(reaction / dt - 1e-4).long()
+    assert torch.equal(first_control, expected)
+    params = human.slot_params
+    assert torch.allclose(action[:, 0], 0.5 * params.steering_gain)
+    pedal = params.speed_gain_per_mps * (torch.minimum(params.preferred_speed_mps, torch.tensor(11.0)) - speed)
+    assert torch.allclose(action[:, 1], pedal.clamp(0, 1)) and torch.allclose(action[:, 2], (-pedal).clamp(0, 1))
+    assert human.slot_driver.tolist() == [0, 1, 2, 0, 1]  # 3 participants over 5 slots
+    assert torch.equal(params.steering_gain, human.drivers.steering_gain[[0, 1, 2, 0, 1]])
+    assert human.describe()["drivers"]["preferred_speed_mps"] == human.drivers.preferred_speed_mps.tolist()
+
+
+def test_population_takes_over_in_the_tor_scenario_and_stays_on_the_road():
+    from codriver.collectors.humans.experts import AutopilotExpert
+    from codriver.envs import make_env
+
+    env = make_env("tor", batch_size=6, seed=0, road_bank_size=4, tor_min_fraction=0.02, tor_max_fraction=0.04)
+    ranges = PopulationRanges(reaction_median_s=(0.3, 0.8), reaction_log_sigma=0.0)
+    population = HumanPopulation(AutopilotExpert(env).path_follower, "accelerate_brake", ranges=ranges,
+                                 num_drivers=6, seed=0)
+    rollout = env.rollout(120, HumanGuidance(NeutralPolicy(env.action_spec_unbatched), population),
+                          break_when_any_done=False)
+    intervene = rollout[HUMAN_INTERVENE].squeeze(-1)
+    issued = rollout["info", "tor_issued"].squeeze(-1)
+    assert not (intervene & ~issued).any()  # nobody drives before the take-over request
+    assert intervene.any(1).all()
+    first = intervene.float().argmax(1)
+    since_tor = (rollout["info", "time"] - rollout["info", "tor_time"]).squeeze(-1)[torch.arange(6), first]
+    median = population.slot_params.reaction_median_s  # sigma 0: every reaction takes the median
+    assert (since_tor >= median - 1e-4).all() and (since_tor < median + 0.05 + 1e-4).all()
+    # the env's TOR manager measures the same reaction time (first input beyond its threshold)
+    assert torch.allclose(rollout["next", "info", "reaction_time"][:, -1, 0], since_tor, atol=1e-4)
+    assert rollout["next", "info", "track_position"].abs().max() < 0.6
+    assert not rollout["next", "done"].any()
