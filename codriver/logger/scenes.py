@@ -45,7 +45,7 @@ CENTRE_RGBA = (0.7, 0.7, 0.7, 1.0)
 EDGE_RGBA = (1.0, 1.0, 1.0, 1.0)
 
 
-def _numpy(name: str, x) -> np.ndarray:
+def _numpy(x) -> np.ndarray:
     if hasattr(x, "detach"):  # a torch tensor, possibly on an accelerator
         x = x.detach().cpu().numpy()
     return np.asarray(x)
@@ -54,10 +54,10 @@ def _numpy(name: str, x) -> np.ndarray:
 def _road_lines(roads_xy) -> list[list[np.ndarray]]:
     """Roads as a list of R roads, each a list of L lines [P_r, 2] (non-finite padding dropped)."""
     if isinstance(roads_xy, Sequence) and not isinstance(roads_xy, np.ndarray) and roads_xy \
-            and _numpy("roads_xy[0]", roads_xy[0]).ndim == 3:
-        roads = [_numpy(f"roads_xy[{r}]", road) for r, road in enumerate(roads_xy)]
+            and _numpy(roads_xy[0]).ndim == 3:
+        roads = [_numpy(road) for road in roads_xy]
     else:
-        array = _numpy("roads_xy", roads_xy)
+        array = _numpy(roads_xy)
         if array.ndim == 3:
             roads = [array]
         elif array.ndim == 4:
@@ -74,7 +74,7 @@ def _road_lines(roads_xy) -> list[list[np.ndarray]]:
 
 
 def _per_car(name: str, x, expected: tuple[int, int, int]) -> np.ndarray:
-    array = _numpy(name, x)
+    array = _numpy(x)
     if array.ndim == 2:
         array = array[:, None]
     if array.shape != expected:
@@ -111,7 +111,7 @@ def write_scene_file(path: str | os.PathLike, roads_xy, trajectories_xy, yaw_rad
 
     Returns the path. The file appears atomically (written beside it, then renamed).
     """
-    xy = _numpy("trajectories_xy", trajectories_xy).astype(np.float64)
+    xy = _numpy(trajectories_xy).astype(np.float64)
     if xy.ndim == 3:
         xy = xy[:, None]
     if xy.ndim != 4 or xy.shape[-1] != 2:
@@ -127,7 +127,7 @@ def write_scene_file(path: str | os.PathLike, roads_xy, trajectories_xy, yaw_rad
         if len(roads) not in (1, n_episodes):
             raise ValueError(f"write_scene_file: {len(roads)} roads for {n_episodes} episodes; pass road_index [N]")
         road_index = np.zeros(n_episodes, np.int64) if len(roads) == 1 else np.arange(n_episodes)
-    road_index = _numpy("road_index", road_index).astype(np.int64).reshape(-1)
+    road_index = _numpy(road_index).astype(np.int64).reshape(-1)
     if road_index.shape != (n_episodes,) or road_index.min() < 0 or road_index.max() >= len(roads):
         raise ValueError(f"write_scene_file: road_index must hold {n_episodes} indices in [0, {len(roads)}), "
                          f"got {road_index.tolist()}")

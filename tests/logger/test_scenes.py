@@ -96,6 +96,10 @@ def test_valid_mask_padding_several_roads_and_several_cars(tmp_path):
     assert [len(line["points"]) for line in lines] == [11, 11, 11] and lines[0]["type"] == 1  # LINE_LOOP
     assert {kv["key"]: kv["value"] for kv in roads[1][1]["entities"][0]["metadata"]}["return"] == "2.5"
     assert read_metadata(path)["episode_1"] == {"episode": "1", "road": "1", "steps": "10", "return": "2.5"}
+    ragged = write_scene_file(tmp_path / "r.mcap", [road_a, torch.tensor(road_b)], xy, yaw, speed, dt_s=0.05,
+                              valid=valid, start_time_ns=T0, closed_roads=True)
+    assert [m["entities"][0]["lines"] for _, m in read_messages(ragged, "/eval/road")] == \
+        [m["entities"][0]["lines"] for _, m in roads]
 
 
 def test_bad_inputs_name_the_argument(tmp_path):
