@@ -50,15 +50,15 @@ def bootstrap_ci(x, statistic: Callable[[np.ndarray], float] = np.mean, *, confi
     """Bootstrap confidence interval of ``statistic`` of the 1-D sample ``x`` (scipy.stats.bootstrap).
 
     ``method``: "BCa" (bias-corrected and accelerated, Efron 1987), "percentile" or "basic".
-    A constant sample has the degenerate interval [v, v]. ``statistic`` must accept ``axis``
-    (numpy reductions do), since the resamples are evaluated vectorised.
+    A constant sample has the degenerate interval [v, v]. A ``statistic`` with an ``axis``
+    parameter (numpy reductions) is evaluated on all resamples at once, any other one per resample.
     """
     x = _sample("x", x)
     estimate = float(statistic(x))
     if np.all(x == x[0]):
         return ConfidenceInterval(estimate, estimate, estimate, confidence_level, method)
     result = stats.bootstrap((x,), statistic, confidence_level=confidence_level, method=method,
-                             n_resamples=n_resamples, rng=np.random.default_rng(seed), vectorized=True)
+                             n_resamples=n_resamples, rng=np.random.default_rng(seed))
     ci = result.confidence_interval
     return ConfidenceInterval(estimate, float(ci.low), float(ci.high), confidence_level, method)
 

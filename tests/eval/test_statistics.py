@@ -105,6 +105,9 @@ def test_bootstrap_interval_of_the_mean():
         assert ci.low == pytest.approx(x.mean() - half, abs=0.1 * half)
         assert ci.high == pytest.approx(x.mean() + half, abs=0.1 * half)
     assert bootstrap_ci(x, seed=3) == bootstrap_ci(x, seed=3)
+    by_loop = bootstrap_ci(x[:30], lambda s: float(np.median(s)), n_resamples=199, method="percentile")
+    vectorised = bootstrap_ci(x[:30], np.median, n_resamples=199, method="percentile")
+    assert (by_loop.low, by_loop.high) == pytest.approx((vectorised.low, vectorised.high))
     assert bootstrap_ci([2.0, 2.0, 2.0]) == bootstrap_ci([2.0, 2.0, 2.0], method="BCa")
     assert (bootstrap_ci([2.0, 2.0, 2.0]).low, bootstrap_ci([2.0, 2.0, 2.0]).high) == (2.0, 2.0)
     with pytest.raises(ValueError, match="at least 2"):
