@@ -37,7 +37,9 @@ Actor loss, side by side (B the batch, sums over the action dimensions, ``pi = p
 The weight is detached: it scales the imitation term and receives no gradient (eq. 10 treats
 phi as a factor; the released code computes it under ``no_grad``). Its exponent is clamped at
 ``max_exponent`` so that a large Q advantage cannot overflow (``exp(20) ~ 5e8``); the paper has no
-such bound. Rows with ``J = 0`` never read their human action, so it may be zeros or NaN.
+such bound. Through ``exp`` the weight depends on the reward's units: phi ~ Q1 advantage for
+advantages well below 1, exponential above. Rows with ``J = 0`` never read their human action, so
+it may be zeros or NaN.
 
 With no intervened row (or ``weighting="none"``) the loss equals TorchRL's ``TD3Loss`` exactly.
 """

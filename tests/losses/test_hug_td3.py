@@ -284,6 +284,12 @@ def test_hug_td3_with_a_correct_human_solves_the_bandit(form):
 
 @pytest.mark.slow
 def test_hug_td3_code_form_solves_the_bandit_in_fewer_updates_than_td3():
+    """Measured (this bandit, seeds 0-2): code form 130 / 100 / 160 updates, TD3 390 / 230 / 270.
+
+    The paper form is not compared: its weight is gated by the critic's advantage and vanishes as
+    pi(s) nears a_human, so here it needs about as many updates as TD3 (430 / 280 / 380); the code
+    form's floor 3 omega^(2l) keeps the imitation term on from the first update.
+    """
     def td3(actor, critic):
         return TD3Loss(actor, critic, bounds=(-1.0, 1.0))
 
