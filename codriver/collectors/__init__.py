@@ -4,6 +4,7 @@ from codriver.collectors.demonstrations import load_demonstrations, record_demon
 from codriver.collectors.guidance import HumanGuidance, NeutralPolicy, mix_actions
 from codriver.collectors.humans import (
     AnyTrigger,
+    AutopilotExpert,
     DeviationTrigger,
     HumanPopulation,
     HumanSource,
@@ -17,6 +18,7 @@ from codriver.collectors.humans import (
 
 __all__ = [
     "AnyTrigger",
+    "AutopilotExpert",
     "DeviationTrigger",
     "HumanGuidance",
     "HumanPopulation",

@@ -12,8 +12,11 @@ from torchrl.envs import InitTracker
 
 import codriver
 from codriver.collectors import (
+    AutopilotExpert,
     HumanGuidance,
+    HumanPopulation,
     NeutralPolicy,
+    PopulationRanges,
     RecordedHuman,
     SimulatedHuman,
     StateTrigger,
@@ -21,6 +24,7 @@ from codriver.collectors import (
     record_demonstrations,
     save_demonstrations,
 )
+from codriver.envs import make_env
 from codriver.keys import ACTION, HUMAN_INTERVENE, NEXT, OBSERVATION
 
 METADATA = {"driver": "participant-03", "scenario": "tor", "roads": [4, 7], "session": {"age": 26}}
@@ -114,9 +118,6 @@ def test_save_refuses_incomplete_metadata_and_overwrites_only_when_asked(tmp_pat
 
 def test_take_over_demonstrations_of_a_driver_population(tmp_path):
     """The thesis' data set (002, §4.6.1): participants drive after the TOR; J marks their steps."""
-    from codriver.collectors import HumanPopulation, PopulationRanges
-    from codriver.collectors.humans.experts import AutopilotExpert
-    from codriver.envs import make_env
 
     env = make_env("tor", batch_size=3, seed=2, road_bank_size=4, tor_min_fraction=0.02, tor_max_fraction=0.04)
     population = HumanPopulation(AutopilotExpert(env).path_follower, "accelerate_brake",

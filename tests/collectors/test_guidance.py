@@ -7,11 +7,21 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
+from torchrl.collectors import Collector
 from torchrl.data import Bounded
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.modules import AdditiveGaussianModule
 
-from codriver.collectors import HumanGuidance, HumanSource, NeutralPolicy, SimulatedHuman, StateTrigger, mix_actions
+from codriver.collectors import (
+    AutopilotExpert,
+    HumanGuidance,
+    HumanSource,
+    NeutralPolicy,
+    SimulatedHuman,
+    StateTrigger,
+    mix_actions,
+)
+from codriver.envs import make_env
 from codriver.keys import ACTION, AGENT_ACTION, EPISODE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT, OBSERVATION
 
 
@@ -93,8 +103,6 @@ def noisy_actor(env, sigma):
 
 
 def test_guidance_in_a_collector_carries_the_keys_and_executes_the_mix(lane_env, lane_expert):
-    from torchrl.collectors import Collector
-
     env = lane_env(num_envs=4, max_steps=15)
     actor, explore = noisy_actor(env, sigma=0.3)
     human = SimulatedHuman(lane_expert, StateTrigger((OBSERVATION,), 0.35), delay_steps=1, seed=0)
@@ -146,10 +154,6 @@ def test_guidance_keeps_the_exploration_type_of_the_policy(lane_env, lane_expert
 
 
 def test_guidance_in_a_collector_over_the_race_env_with_the_autopilot_as_expert():
-    from torchrl.collectors import Collector
-
-    from codriver.collectors.humans.experts import AutopilotExpert
-    from codriver.envs import make_env
 
     env = make_env("race", batch_size=4, seed=0, start_speed_mps=25.0, random_start=True)
     torch.manual_seed(0)

@@ -10,6 +10,7 @@ from torchrl.data import Bounded
 
 from codriver.collectors import (
     AnyTrigger,
+    AutopilotExpert,
     DeviationTrigger,
     HumanGuidance,
     KeyboardHuman,
@@ -22,6 +23,7 @@ from codriver.collectors import (
 )
 from codriver.collectors.humans import HumanPopulation, Rate, sample_drivers, split_episodes
 from codriver.collectors.humans.population import sample_reaction_times
+from codriver.envs import make_env
 from codriver.keys import ACTION, AGENT_ACTION, DONE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT
 
 DANGER = "danger"
@@ -341,8 +343,6 @@ def test_population_driver_takes_over_after_its_reaction_time_and_drives_its_own
 
 
 def test_population_takes_over_in_the_tor_scenario_and_stays_on_the_road():
-    from codriver.collectors.humans.experts import AutopilotExpert
-    from codriver.envs import make_env
 
     env = make_env("tor", batch_size=6, seed=0, road_bank_size=4, tor_min_fraction=0.02, tor_max_fraction=0.04)
     ranges = PopulationRanges(reaction_median_s=(0.3, 0.8), reaction_log_sigma=0.0)

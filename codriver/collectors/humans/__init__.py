@@ -1,6 +1,7 @@
 """Human sources behind one interface: ``act(td) -> (action [B, A], intervene [B, 1])``, ``reset(mask)``."""
 
 from codriver.collectors.humans.base import Expert, HumanSource, compose_action
+from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, Rate
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
@@ -8,6 +9,7 @@ from codriver.collectors.humans.simulated import AnyTrigger, DeviationTrigger, S
 
 __all__ = [
     "AnyTrigger",
+    "AutopilotExpert",
     "DeviationTrigger",
     "DriverParams",
     "Expert",
