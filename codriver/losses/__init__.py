@@ -18,13 +18,24 @@ they are those classes with codriver's defaults (TorchRL's unclipped ``PPOLoss``
 
 from codriver.losses.bc import BCLoss, bc_coefficient
 from codriver.losses.compose import CompositeLoss
-from codriver.losses.gail import ExpertNormalizer, GAILDiscriminator, GAILDiscriminatorLoss, GAILReward, gail_reward
-from codriver.losses.hirl import INTERVENTION_PENALTY, InterventionStartPenalty, intervention_starts
+from codriver.losses.gail import (
+    ExpertNormalizer,
+    GAILDiscriminator,
+    GAILDiscriminatorLoss,
+    GAILReward,
+    gail_reward,
+)
+from codriver.losses.hirl import (
+    INTERVENTION_PENALTY,
+    InterventionStartPenalty,
+    intervention_starts,
+)
 from codriver.losses.hug_td3 import HugTD3Loss
 from codriver.losses.ppo import PPOLoss
 from codriver.losses.td3 import TD3Loss
 
 __all__ = [
+    "INTERVENTION_PENALTY",
     "BCLoss",
     "CompositeLoss",
     "ExpertNormalizer",
@@ -32,7 +43,6 @@ __all__ = [
     "GAILDiscriminatorLoss",
     "GAILReward",
     "HugTD3Loss",
-    "INTERVENTION_PENALTY",
     "InterventionStartPenalty",
     "PPOLoss",
     "TD3Loss",

@@ -128,4 +128,4 @@ class InterventionStartPenalty(TensorDictModuleBase):
         return tensordict
 
 
-__all__ = ["InterventionStartPenalty", "intervention_starts", "INTERVENTION_PENALTY"]
+__all__ = ["INTERVENTION_PENALTY", "InterventionStartPenalty", "intervention_starts"]

@@ -47,7 +47,7 @@ With no intervened row (or ``weighting="none"``) the loss equals TorchRL's ``TD3
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -120,7 +120,7 @@ class HugTD3Loss(TD3Loss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    out_keys = [*TD3Loss.out_keys, "guidance_weight", "intervention_fraction", "guidance_term"]
+    out_keys: ClassVar[list[str]] = [*TD3Loss.out_keys, "guidance_weight", "intervention_fraction", "guidance_term"]
 
     def __init__(
         self,
@@ -287,4 +287,4 @@ class HugTD3Loss(TD3Loss):
         return f"weighting={self.weighting!r}, form={self.form!r}, {super().extra_repr()}"
 
 
-__all__ = ["HugTD3Loss", "q_advantage", "hug_weight_paper", "hug_weight_code", "RELEASED_CODE_SCALE"]
+__all__ = ["RELEASED_CODE_SCALE", "HugTD3Loss", "hug_weight_code", "hug_weight_paper", "q_advantage"]

@@ -233,8 +233,8 @@ class LossContract:
             try:
                 stale = forward_seeded(loss, renamed)
             except Exception:  # noqa: BLE001 - a missing entry surfaces as KeyError, AttributeError (None), ...
-                pass
-            else:  # a loss may fall back on computing a missing entry (PPO's advantage): then it must differ
+                stale = None
+            if stale is not None:  # a loss may fall back on computing a missing entry (PPO's advantage)
                 assert any(
                     not torch.equal(stale[k], reference[k]) for k in loss_keys(loss)
                 ), f"{field}: the loss gave the same losses without its entry {old!r}; it does not read it"

@@ -12,7 +12,18 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import MLP, TanhModule, ValueOperator
 
-from codriver.keys import ACTION, DONE, EPISODE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT, OBSERVATION, REWARD, TERMINATED, TRUNCATED
+from codriver.keys import (
+    ACTION,
+    DONE,
+    EPISODE,
+    HUMAN_ACTION,
+    HUMAN_INTERVENE,
+    NEXT,
+    OBSERVATION,
+    REWARD,
+    TERMINATED,
+    TRUNCATED,
+)
 from codriver.losses.td3 import TD3Loss
 
 OBS_DIM, ACT_DIM, BATCH = 3, 2, 16

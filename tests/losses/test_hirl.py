@@ -5,7 +5,11 @@ import torch
 from tensordict import TensorDict
 
 from codriver.keys import DONE, HUMAN_INTERVENE, NEXT, REWARD, reward_term
-from codriver.losses.hirl import INTERVENTION_PENALTY, InterventionStartPenalty, intervention_starts
+from codriver.losses.hirl import (
+    INTERVENTION_PENALTY,
+    InterventionStartPenalty,
+    intervention_starts,
+)
 
 TERM = reward_term(INTERVENTION_PENALTY)
 

@@ -10,7 +10,17 @@ from torchrl.modules import ValueOperator
 from torchrl.objectives import SoftUpdate
 from torchrl.objectives import TD3Loss as TorchRLTD3Loss
 
-from codriver.keys import ACTION, DONE, EPISODE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT, OBSERVATION, REWARD, TERMINATED
+from codriver.keys import (
+    ACTION,
+    DONE,
+    EPISODE,
+    HUMAN_ACTION,
+    HUMAN_INTERVENE,
+    NEXT,
+    OBSERVATION,
+    REWARD,
+    TERMINATED,
+)
 from codriver.losses.hug_td3 import HugTD3Loss, q_advantage
 from codriver.losses.td3 import TD3Loss
 

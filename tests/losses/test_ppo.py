@@ -15,7 +15,7 @@ from codriver.keys import ACTION, DONE, NEXT, OBSERVATION, REWARD, TERMINATED
 from codriver.losses.ppo import PPOLoss
 
 from ._contract import LossContract
-from ._toys import ACTION_SPEC, ACT_DIM, OBS_DIM, FixedLinear
+from ._toys import ACT_DIM, ACTION_SPEC, OBS_DIM, FixedLinear
 
 LOG_PROB = "action_log_prob"
 ADVANTAGE, VALUE_TARGET, STATE_VALUE = "advantage", "value_target", "state_value"

@@ -10,7 +10,16 @@ from codriver.keys import ACTION, DONE, NEXT, OBSERVATION, REWARD, TERMINATED, T
 from codriver.losses.td3 import TD3Loss
 
 from ._contract import LossContract
-from ._toys import ACTION_SPEC, QUADRATIC_BANDIT, FixedLinear, make_actor, make_qvalue, make_transitions, updates_to_solve_bandit
+from ._toys import (
+    ACTION_SPEC,
+    QUADRATIC_BANDIT,
+    FixedLinear,
+    make_actor,
+    make_qvalue,
+    make_transitions,
+    updates_to_solve_bandit,
+)
+
 
 class TestTD3LossContract(LossContract):
     renamable_keys = ("reward", "terminated")  # TD(0) never reads "done": the contract would say so
