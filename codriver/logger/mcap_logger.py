@@ -43,8 +43,8 @@ from mcap.writer import CompressionType, Writer
 from torchrl.record.loggers import Logger
 
 from codriver.logger import foxglove_schemas as fg
-from codriver.logger.reader import HISTOGRAM_SCHEMA_NAME, SCALAR_SCHEMA_NAME, RecordStream
-from codriver.logger.recover import copy_records
+from codriver.logger.reader import HISTOGRAM_SCHEMA_NAME, SCALAR_SCHEMA_NAME
+from codriver.logger.records import RecordStream, copy_records
 from codriver.logger.scenes import write_scene_file
 
 SCALAR_SCHEMA = json.dumps({

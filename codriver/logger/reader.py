@@ -9,48 +9,15 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Iterator
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from mcap.records import Attachment, Channel, Footer, McapRecord, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Attachment, Channel, McapRecord, Message, Metadata, Schema
+
+from codriver.logger.records import RecordStream
 
 SCALAR_SCHEMA_NAME = "codriver.Scalar"
 HISTOGRAM_SCHEMA_NAME = "codriver.Histogram"
-
-
-class RecordStream:
-    """The records of an MCAP file in file order, up to the first record that cannot be read.
-
-    After iteration, ``finished`` tells whether the file had its footer (it was ``finish()``ed)
-    and ``stopped_by`` names the error at a torn tail (None when the file was read to its end).
-    Chunks are decompressed and split into their records; CRCs are checked, so a damaged chunk
-    ends the stream instead of yielding garbage.
-    """
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"MCAP file not found: {self.path}")
-        self.finished = False
-        self.stopped_by: str | None = None
-
-    def __iter__(self) -> Iterator[McapRecord]:
-        with open(self.path, "rb") as f:
-            records = StreamReader(f, validate_crcs=True).records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    return
-                # A torn tail raises EndOfFile, struct or decompression errors, or a bogus length.
-                except Exception as err:  # noqa: BLE001
-                    self.stopped_by = f"{type(err).__name__}: {err}"
-                    return
-                if isinstance(record, Footer):
-                    self.finished = True
-                yield record
 
 
 class Series(NamedTuple):

@@ -16,7 +16,8 @@ from torchrl.record.loggers import Logger
 
 from codriver.logger import (MCAPLogger, git_revision, install_sigterm_exit, read_attachments, read_messages,
                              read_metadata, read_scalars)
-from codriver.logger.reader import RecordStream, schema_names
+from codriver.logger.reader import schema_names
+from codriver.logger.records import RecordStream
 
 
 def _strict_json(data: bytes):

@@ -8,9 +8,9 @@ import pytest
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from codriver.logger import MCAPLogger, read_metadata, read_scalars, recover_mcap
-from codriver.logger.reader import RecordStream
-from codriver.logger.recover import main
+from codriver.logger import MCAPLogger, read_metadata, read_scalars
+from codriver.logger.records import RecordStream
+from codriver.logger.recover import main, recover_mcap
 
 _KILLED_WRITER = textwrap.dedent("""
     import os, signal, sys
