@@ -14,6 +14,7 @@ from codriver.collectors.humans import (
     RecordedHuman,
     SimulatedHuman,
     StateTrigger,
+    WheelHuman,
 )
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "RecordedHuman",
     "SimulatedHuman",
     "StateTrigger",
+    "WheelHuman",
     "load_demonstrations",
     "mix_actions",
     "record_demonstrations",

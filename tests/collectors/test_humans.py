@@ -20,8 +20,9 @@ from codriver.collectors import (
     RecordedHuman,
     SimulatedHuman,
     StateTrigger,
+    WheelHuman,
 )
-from codriver.collectors.humans import HumanPopulation, Rate, sample_drivers, split_episodes
+from codriver.collectors.humans import HumanPopulation, PygameJoystick, Rate, sample_drivers, split_episodes
 from codriver.collectors.humans.population import sample_reaction_times
 from codriver.envs import make_env
 from codriver.keys import ACTION, AGENT_ACTION, DONE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT
@@ -362,3 +363,30 @@ def test_population_takes_over_in_the_tor_scenario_and_stays_on_the_road():
     assert torch.allclose(rollout["next", "info", "reaction_time"][:, -1, 0], since_tor, atol=1e-4)
     assert rollout["next", "info", "track_position"].abs().max() < 0.6
     assert not rollout["next", "done"].any()
+
+
+def wheel_reader(frames):
+    """Replays raw (wheel, accelerator, brake) axis frames; pedals rest at +1, fully pressed at -1."""
+    frames = iter(frames)
+    return lambda: next(frames)
+
+
+def test_wheel_motion_gate_hands_control_over_and_back():
+    frames = [(0.0, 1.0, 1.0)] * 3 + [(0.1, 1.0, 1.0)] * 6 + [(0.1, 0.0, 1.0)] * 2 + [(0.1, 1.0, -1.0)]
+    human = WheelHuman(wheel_reader(frames), slot=1, pace=False)
+    td = TensorDict({}, [2])
+    steps = [human.act(td) for _ in frames]
+    intervene = [bool(j[1]) for _, j in steps]
+    # still wheel: agent; a 0.1 move: human; still again for 5 frames: agent; a pedal: human
+    assert intervene == [False] * 3 + [True] * 4 + [False] * 2 + [True] * 3
+    assert steps[3][0][1].tolist() == pytest.approx([-0.1, 0.0])  # wheel positive right -> steer right
+    assert steps[9][0][1].tolist() == pytest.approx([-0.1, 0.5])  # accelerator half pressed
+    assert steps[11][0][1].tolist() == pytest.approx([-0.1, -1.0])  # full brake
+    assert not any(j[0] for _, j in steps)  # the other slot never gets the human
+    three = WheelHuman(wheel_reader([(0.0, 0.0, 0.0)]), "accelerate_brake", pace=False)
+    assert three.act(TensorDict({}, [1]))[0].tolist() == [[0.0, 0.5, 0.5]]  # both pedals kept
+
+
+def test_pygame_joystick_names_a_missing_device():
+    with pytest.raises(RuntimeError, match="joystick 99 not found"):
+        PygameJoystick(99)

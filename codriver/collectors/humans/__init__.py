@@ -3,7 +3,7 @@
 from codriver.collectors.humans.base import Expert, HumanSource, compose_action
 from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
-from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, Rate
+from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, PygameJoystick, Rate, WheelHuman
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
 from codriver.collectors.humans.simulated import AnyTrigger, DeviationTrigger, SimulatedHuman, StateTrigger
 
@@ -18,10 +18,12 @@ __all__ = [
     "KeyboardHuman",
     "KeyboardWindow",
     "PopulationRanges",
+    "PygameJoystick",
     "Rate",
     "RecordedHuman",
     "SimulatedHuman",
     "StateTrigger",
+    "WheelHuman",
     "compose_action",
     "sample_drivers",
     "split_episodes",

@@ -1,4 +1,4 @@
-"""A real human at the keyboard, in a live window, at the control rate.
+"""A real human at the keyboard or at a steering wheel / gamepad, at the control rate.
 
 Keys ramp the steering and the pedals the way the PHIL / MetaDrive keyboard interfaces do
 (research note human_guided_rl.md §1.2, §1.3): while a steering or pedal key is held the command
@@ -9,13 +9,20 @@ a faster-than-real-time simulation.
 
 The window is optional and imported lazily: ``KeyboardWindow`` (matplotlib's event loop, which
 codriver depends on anyway) feeds key events into ``KeyboardHuman.press`` / ``release``; any other
-front end (pygame, a gamepad reader, a test) can call those two methods directly.
+front end (pygame, a test) can call those two methods directly.
+
+``WheelHuman`` reads the axes of a steering wheel or gamepad (``PygameJoystick``, or any injected
+reader) and decides who drives with Hug-DRL's motion gate (research note §1.1): the human takes
+over when the wheel moves by more than 0.02 between frames, or a pedal is pressed, and hands back
+once the wheel has stayed within 0.01 over the last 5 frames with the pedals released.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+import os
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -217,3 +224,120 @@ class KeyboardWindow:
         )
         self.figure.canvas.draw_idle()
         self.figure.canvas.flush_events()
+
+
+DEFAULT_WHEEL_AXES: Mapping[str, int] = {"steer": 0, "accelerate": 1, "brake": 2}
+"""Axis index per input; wheels differ, so check yours (e.g. with ``PygameJoystick().read()``)."""
+
+
+class PygameJoystick:
+    """Reads the axes of joystick ``index`` (a steering wheel, pedals, a gamepad) through pygame,
+    imported on construction; ``read()`` -> the axis values in [-1, 1]."""
+
+    def __init__(self, index: int = 0) -> None:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        pygame.joystick.init()
+        count = pygame.joystick.get_count()
+        if index >= count:
+            raise RuntimeError(f"PygameJoystick: joystick {index} not found ({count} connected)")
+        pygame.display.init()
+        self.pygame = pygame
+        self.joystick = pygame.joystick.Joystick(index)
+
+    def read(self) -> list[float]:
+        self.pygame.event.pump()
+        return [self.joystick.get_axis(i) for i in range(self.joystick.get_numaxes())]
+
+
+class WheelHuman(HumanSource):
+    """A human at a steering wheel with pedals (or a gamepad) driving one env slot.
+
+    Args:
+        read_axes: ``read_axes() -> sequence of raw axis values``, e.g. ``PygameJoystick().read``.
+        layout: the env's action layout, ``"throttle_brake"`` or ``"accelerate_brake"``.
+        axes: axis index of ``steer``, ``accelerate`` and ``brake``.
+        steer_sign: +1 if the wheel axis is positive to the left (codriver's convention), -1 if
+            positive to the right (most wheels).
+        pedal_released, pedal_pressed: raw pedal axis values at rest and fully pressed.
+        engage_delta: wheel motion between two frames that hands control to the human.
+        release_delta, release_frames: control returns once the wheel has moved less than
+            release_delta over the last release_frames frames with both pedals released.
+        pedal_deadzone: a pedal beyond this (0..1) holds control with the human.
+        control_hz, slot, pace, clock, sleep: as for ``KeyboardHuman``.
+    """
+
+    def __init__(
+        self,
+        read_axes: Callable[[], Sequence[float]],
+        layout: str = "throttle_brake",
+        *,
+        axes: Mapping[str, int] = DEFAULT_WHEEL_AXES,
+        steer_sign: float = -1.0,
+        pedal_released: float = 1.0,
+        pedal_pressed: float = -1.0,
+        engage_delta: float = 0.02,
+        release_delta: float = 0.01,
+        release_frames: int = 5,
+        pedal_deadzone: float = 0.05,
+        control_hz: float = 20.0,
+        slot: int = 0,
+        pace: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        super().__init__(seed=None)
+        compose_action(torch.zeros(1), torch.zeros(1), layout)  # validates the layout name
+        missing = sorted({"steer", "accelerate", "brake"} - set(axes))
+        if missing:
+            raise ValueError(f"WheelHuman: axes lacks {missing}")
+        if pedal_released == pedal_pressed:
+            raise ValueError("WheelHuman: pedal_released and pedal_pressed must differ")
+        if release_frames < 2:
+            raise ValueError(f"WheelHuman: release_frames must be >= 2, got {release_frames}")
+        self.read_axes = read_axes
+        self.layout = layout
+        self.axes = dict(axes)
+        self.steer_sign = steer_sign
+        self.pedal_released, self.pedal_pressed = pedal_released, pedal_pressed
+        self.engage_delta, self.release_delta = engage_delta, release_delta
+        self.pedal_deadzone = pedal_deadzone
+        self.slot = slot
+        self.rate = Rate(control_hz, clock, sleep) if pace else None
+        self.wheel_history: deque[float] = deque(maxlen=release_frames)
+        self.in_control = False
+
+    def _init_state(self, batch_size: int, device: torch.device) -> dict[str, torch.Tensor]:
+        if not 0 <= self.slot < batch_size:
+            raise ValueError(f"WheelHuman: slot {self.slot} is outside the env's {batch_size} slots")
+        return {}
+
+    def pedal(self, raw: float) -> float:
+        """A raw pedal axis value -> pedal position in [0, 1] (0 released)."""
+        position = (raw - self.pedal_released) / (self.pedal_pressed - self.pedal_released)
+        return min(max(position, 0.0), 1.0)
+
+    def _act(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.rate is not None:
+            self.rate.wait()
+        raw = self.read_axes()
+        wheel = float(raw[self.axes["steer"]])
+        accelerate, brake = self.pedal(raw[self.axes["accelerate"]]), self.pedal(raw[self.axes["brake"]])
+        history = self.wheel_history
+        history.append(wheel)
+        moved = len(history) >= 2 and abs(history[-1] - history[-2]) > self.engage_delta
+        pressed = max(accelerate, brake) > self.pedal_deadzone
+        still = len(history) == history.maxlen and max(history) - min(history) < self.release_delta
+        self.in_control = moved or pressed or (self.in_control and not still)
+
+        steer = min(max(self.steer_sign * wheel, -1.0), 1.0)
+        if self.layout == "accelerate_brake":
+            slot_action = torch.tensor([steer, accelerate, brake])
+        else:
+            slot_action = torch.tensor([steer, accelerate - brake])
+        action = torch.zeros(self.batch_size, slot_action.shape[-1], device=self.device)
+        action[self.slot] = slot_action.to(self.device)
+        intervene = torch.zeros(self.batch_size, 1, dtype=torch.bool, device=self.device)
+        intervene[self.slot] = self.in_control
+        return action, intervene
