@@ -1,6 +1,7 @@
 """MCAPLogger: round trip, NaN/inf as null, metadata, periodic flush, SIGTERM, resume."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -238,3 +239,20 @@ def test_sigterm_handler_is_installed_only_over_the_default():
     signal.signal(signal.SIGTERM, owner)
     assert not install_sigterm_exit()
     assert signal.getsignal(signal.SIGTERM) is owner
+
+
+@pytest.mark.filterwarnings("ignore:.*fork.*:DeprecationWarning")  # Python >= 3.12 warns on fork with threads
+def test_a_forked_child_never_finishes_the_parents_file(tmp_path):
+    logger = MCAPLogger("run", tmp_path)
+    logger.log_scalar("a", 1.0, step=0)
+    logger.flush()
+    pid = os.fork()
+    if pid == 0:  # e.g. a collector worker started with fork: its atexit/shutdown must not write
+        logger.shutdown()
+        os._exit(0)
+    os.waitpid(pid, 0)
+    logger.log_scalar("a", 2.0, step=1)
+    logger.shutdown()
+    assert read_scalars(tmp_path / "run.mcap")["/a"].values.tolist() == [1.0, 2.0]
+    with open(tmp_path / "run.mcap", "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == 2
