@@ -15,6 +15,7 @@ from codriver.collectors.humans import (
     SimulatedHuman,
     StateTrigger,
     WheelHuman,
+    road_edge_trigger,
 )
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "SimulatedHuman",
     "StateTrigger",
     "WheelHuman",
+    "road_edge_trigger",
     "load_demonstrations",
     "mix_actions",
     "record_demonstrations",

@@ -21,11 +21,12 @@ from codriver.collectors import (
     SimulatedHuman,
     StateTrigger,
     WheelHuman,
+    road_edge_trigger,
 )
 from codriver.collectors.humans import HumanPopulation, PygameJoystick, Rate, sample_drivers, split_episodes
 from codriver.collectors.humans.population import sample_reaction_times
 from codriver.envs import make_env
-from codriver.keys import ACTION, AGENT_ACTION, DONE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT
+from codriver.keys import ACTION, AGENT_ACTION, DONE, HUMAN_ACTION, HUMAN_INTERVENE, NEXT, OBSERVATION
 
 DANGER = "danger"
 
@@ -390,3 +391,15 @@ def test_wheel_motion_gate_hands_control_over_and_back():
 def test_pygame_joystick_names_a_missing_device():
     with pytest.raises(RuntimeError, match="joystick 99 not found"):
         PygameJoystick(99)
+
+
+def test_road_edge_trigger_reads_track_position_and_heading_error():
+    env = make_env("race", batch_size=4, seed=0)
+    td = env.reset()
+    angle = env.observation_names().index("angle")
+    observation = td[OBSERVATION].clone()
+    observation[:, angle] = torch.tensor([0.0, 0.0, 0.6, -0.4]) / math.pi  # heading error, rad / pi
+    td[OBSERVATION] = observation
+    td["info", "track_position"] = torch.tensor([[0.1], [-0.9], [0.0], [0.7]])
+    fired = road_edge_trigger(env, max_track_position=0.8, max_heading_error_rad=0.5)(td, None)
+    assert fired.tolist() == [False, True, True, False]

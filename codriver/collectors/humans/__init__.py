@@ -1,7 +1,7 @@
 """Human sources behind one interface: ``act(td) -> (action [B, A], intervene [B, 1])``, ``reset(mask)``."""
 
 from codriver.collectors.humans.base import Expert, HumanSource, compose_action
-from codriver.collectors.humans.experts import AutopilotExpert
+from codriver.collectors.humans.experts import AutopilotExpert, road_edge_trigger
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, PygameJoystick, Rate, WheelHuman
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
@@ -25,6 +25,7 @@ __all__ = [
     "StateTrigger",
     "WheelHuman",
     "compose_action",
+    "road_edge_trigger",
     "sample_drivers",
     "split_episodes",
 ]

@@ -7,11 +7,14 @@ is how a policy is called in ``env.rollout`` and in a TorchRL ``Collector``.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from codriver.collectors.humans.simulated import AnyTrigger, StateTrigger
 from codriver.envs.autopilot import RACE_EXPERT, AutopilotParams, AutopilotPolicy
-from codriver.keys import ACTION
+from codriver.keys import ACTION, INFO, OBSERVATION
 
 
 class AutopilotExpert:
@@ -42,3 +45,19 @@ class AutopilotExpert:
         drive, autopilot = self.env.drive_state, self.policy.autopilot
         steer, _, _, _ = autopilot(drive.road_idx, drive.vertex_idx, drive.s_m, drive.vehicle, self.policy.throttle_on)
         return steer, autopilot.speed_limit_ahead(drive.road_idx, drive.vertex_idx)
+
+
+def road_edge_trigger(env, *, max_track_position: float = 0.8, max_heading_error_rad: float = 0.5) -> AnyTrigger:
+    """The simulated human's state rule for a codriver env (Hug-DRL's lateral-error trigger,
+    PHIL's offset or heading rule; research note §1.1-§1.2): fires where the car is near the road
+    edge, |("info", "track_position")| > max_track_position (1 = on the edge), or where its
+    heading error is large, |angle| > max_heading_error_rad (the observation's Table A.4 "angle"
+    column, which holds the heading error / pi)."""
+    base = getattr(env, "base_env", env)
+    names = base.observation_names()
+    if "angle" not in names:
+        raise ValueError(f"road_edge_trigger: the observation has no heading error column 'angle': {names}")
+    return AnyTrigger(
+        StateTrigger((INFO, "track_position"), max_track_position),
+        StateTrigger(OBSERVATION, max_heading_error_rad / math.pi, column=names.index("angle")),
+    )

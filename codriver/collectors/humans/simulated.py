@@ -40,20 +40,25 @@ class DeviationTrigger:
 
 
 class StateTrigger:
-    """Fires where a scalar state quantity leaves a band: |td[key]| > limit.
+    """Fires where a state quantity leaves a band: |td[key]| > limit (any entry of it, or only
+    entry ``column`` of its last dim, e.g. one column of the observation).
 
-    Use it for "near the road edge" (the lateral offset, or the normalised track position of the
-    race paper) and for "heading error large"; combine rules with ``AnyTrigger``.
+    Use it for "near the road edge" (the normalised track position of the race paper) and for
+    "heading error large" (``experts.road_edge_trigger`` builds both for a codriver env); combine
+    rules with ``AnyTrigger``.
     """
 
-    def __init__(self, key: NestedKey, limit: float) -> None:
+    def __init__(self, key: NestedKey, limit: float, column: int | None = None) -> None:
         if not limit > 0.0:
             raise ValueError(f"StateTrigger({key!r}): limit must be > 0, got {limit}")
         self.key = key
         self.limit = limit
+        self.column = column
 
     def __call__(self, td: TensorDictBase, expert_action: torch.Tensor) -> torch.Tensor:
         value = td.get(self.key)
+        if self.column is not None:
+            value = value[..., self.column]
         return value.reshape(value.shape[0], -1).abs().amax(dim=-1) > self.limit
 
 
