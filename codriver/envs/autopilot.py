@@ -14,12 +14,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from tensordict.nn import TensorDictModuleBase
 
 from codriver.envs.frenet import point_at_s
 from codriver.envs.roads import RoadBank
 from codriver.envs.sensors import gather_window, window_vertices
 from codriver.envs.vehicle import VehicleParams, VehicleState
-from codriver.keys import ACTION
+from codriver.keys import ACTION, OBSERVATION
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ class Autopilot:
         return steer_cmd, throttle, brake, throttle_on
 
 
-class AutopilotPolicy:
+class AutopilotPolicy(TensorDictModuleBase):
     """The autopilot as a (privileged) policy of a ``DrivingEnv``: ``policy(td)`` writes the
     "action" the autopilot chooses for the env's current cars, in the env's action layout.
 
@@ -118,11 +119,13 @@ class AutopilotPolicy:
     """
 
     def __init__(self, env, ap: AutopilotParams = RACE_EXPERT):
+        super().__init__()
+        self.in_keys, self.out_keys = [OBSERVATION], [ACTION]
         scenario = env.scenario
         self.env, self.autopilot = env, Autopilot(scenario.bank, scenario.params, ap)
         self.throttle_on = torch.zeros(env.batch_size, dtype=torch.bool, device=env.device)
 
-    def __call__(self, tensordict):
+    def forward(self, tensordict):
         drive = self.env.drive_state
         steer, throttle, brake, self.throttle_on = self.autopilot(
             drive.road_idx, drive.vertex_idx, drive.s_m, drive.vehicle, self.throttle_on)

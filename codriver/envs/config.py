@@ -47,6 +47,8 @@ class ScenarioConfig:
     road_bank_size: int = 64
     """Procedural roads in the bank (each reset draws one)."""
     road_bank_seed: int = 0
+    road_length_m: List[float] = field(default_factory=lambda: [1500.0, 4000.0])
+    """Length range [min, max] of the procedural roads."""
     heldout: bool = False
     """Draw roads from the held-out bank (a separate seed) instead of the training bank."""
     max_time_s: float = 300.0
@@ -85,6 +87,7 @@ class TorConfig(ScenarioConfig):
     vehicle: str = "road_car"
     action_layout: str = "accelerate_brake"
     lidar_rays: int = 0
+    road_length_m: List[float] = field(default_factory=lambda: [300.0, 1000.0])
     probe_distances_m: List[float] = field(default_factory=lambda: [5.0, 10.0, 20.0, 35.0])
     probe_angles_deg: List[float] = field(default_factory=lambda: [-60.0, -30.0, 0.0, 30.0, 60.0])
     """Road probes (the thesis' 20 ray casts): every distance x every angle."""
@@ -132,9 +135,11 @@ def validate_config(cfg: ScenarioConfig) -> None:
     for name in positive:
         if not getattr(cfg, name) > 0:
             raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
-    for name in ["substeps", "frenet_window", "road_bank_size"]:
-        if getattr(cfg, name) < 1:
-            raise ValueError(f"{name} must be >= 1, got {getattr(cfg, name)}")
+    for name, least in (("substeps", 1), ("frenet_window", 3), ("road_bank_size", 1)):
+        if getattr(cfg, name) < least:
+            raise ValueError(f"{name} must be >= {least}, got {getattr(cfg, name)}")
+    if len(cfg.road_length_m) != 2 or not 0 < cfg.road_length_m[0] <= cfg.road_length_m[1]:
+        raise ValueError(f"road_length_m must be [min, max] with 0 < min <= max, got {cfg.road_length_m}")
     if cfg.lidar_rays < 0:
         raise ValueError(f"lidar_rays must be >= 0, got {cfg.lidar_rays}")
     if cfg.start_speed_mps < 0:

@@ -47,4 +47,5 @@ def road_bank(cfg: ScenarioConfig, device) -> RoadBank:
     kind = "circuit" if isinstance(cfg, RaceConfig) else "open"
     seed = cfg.road_bank_seed + (HELDOUT_SEED_OFFSET if cfg.heldout else 0)
     first_id = cfg.road_bank_size if cfg.heldout else 0
-    return make_road_bank(kind, cfg.road_bank_size, seed, first_id=first_id, device=device)
+    return make_road_bank(kind, cfg.road_bank_size, seed, first_id=first_id, device=device,
+                          length_m=tuple(cfg.road_length_m))

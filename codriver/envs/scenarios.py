@@ -173,7 +173,7 @@ class Scenario:
         ds = arc_length_delta(s, state.s_m, bank.length_m[road], bank.closed[road])
         return DriveState(vehicle=car, road_idx=road, vertex_idx=idx, s_m=s, d_m=d,
                           heading_error_rad=heading_error, progress_m=state.progress_m + ds,
-                          time_s=state.time_s + cfg.dt_s, steps=state.steps + 1,
+                          time_s=(state.steps + 1).to(torch.float32) * cfg.dt_s, steps=state.steps + 1,
                           episode_return=state.episode_return, batch_size=state.batch_size)
 
     def track_position(self, state: DriveState) -> torch.Tensor:
