@@ -1,0 +1,84 @@
+"""Bird's-eye RGB images of one env slot (road, car, lidar rays), rasterised in NumPy.
+
+The image is north-up: pixel (row, col) shows world point
+``(cx + (col + 0.5 - W/2) / ppm, cy - (row + 0.5 - H/2) / ppm)`` with ``ppm = size_px / view_m``
+and (cx, cy) the car (or ``center_m``). ``world_to_pixel`` gives that mapping back.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from matplotlib.path import Path
+
+from codriver.envs.sensors import gather_window, window_vertices
+
+GRASS, ROAD, EDGE, RAY, CAR = (70, 125, 60), (95, 95, 100), (240, 240, 240), (250, 210, 40), (220, 30, 30)
+CAR_LENGTH_M, CAR_WIDTH_M = 4.5, 1.9
+
+
+def world_to_pixel(x_m, y_m, center_m, size_px: int, view_m: float):
+    """(row, col) float pixel coordinates of world points (the image's own mapping)."""
+    ppm = size_px / view_m
+    col = (np.asarray(x_m) - center_m[0]) * ppm + size_px / 2 - 0.5
+    row = (center_m[1] - np.asarray(y_m)) * ppm + size_px / 2 - 0.5
+    return row, col
+
+
+def _draw_polyline(img, xs, ys, center, size, view, color, samples_per_px=2.0):
+    ppm = size / view
+    for k in range(len(xs) - 1):
+        n = max(2, int(math.hypot(xs[k + 1] - xs[k], ys[k + 1] - ys[k]) * ppm * samples_per_px))
+        t = np.linspace(0.0, 1.0, n)
+        row, col = world_to_pixel(xs[k] + t * (xs[k + 1] - xs[k]), ys[k] + t * (ys[k + 1] - ys[k]),
+                                  center, size, view)
+        row, col = np.round(row).astype(int), np.round(col).astype(int)
+        ok = (row >= 0) & (row < size) & (col >= 0) & (col < size)
+        img[row[ok], col[ok]] = color
+
+
+def render_rgb(env, slot: int = 0, size_px: int = 256, view_m: float = 120.0,
+               center_m: tuple[float, float] | None = None, rays: bool = True) -> np.ndarray:
+    """[size_px, size_px, 3] uint8 bird's-eye view of env slot ``slot``: the road surface around
+    the car, its edges, the lidar rays (to their hit points) and the car as a rectangle."""
+    scenario, drive = env.scenario, env.drive_state
+    bank, car = scenario.bank, drive.vehicle
+    x, y, yaw = (float(car.x_m[slot]), float(car.y_m[slot]), float(car.yaw_rad[slot]))
+    center = (x, y) if center_m is None else center_m
+    road = drive.road_idx[slot:slot + 1]
+    reach = int(math.ceil(view_m * 1.5 / float(bank.ds_m.min())))
+    idx = window_vertices(drive.vertex_idx[slot:slot + 1] - reach, 2 * reach + 1,
+                          bank.n_points[road], bank.closed[road])
+    lx, ly, rx, ry = (gather_window(t, road, idx)[0].cpu().double().numpy()
+                      for t in (bank.left_x_m, bank.left_y_m, bank.right_x_m, bank.right_y_m))
+    img = np.empty((size_px, size_px, 3), dtype=np.uint8)
+    img[:] = GRASS
+    ppm = size_px / view_m
+    cols, rows = np.meshgrid(np.arange(size_px), np.arange(size_px))
+    px = center[0] + (cols + 0.5 - size_px / 2) / ppm
+    py = center[1] - (rows + 0.5 - size_px / 2) / ppm
+    points = np.stack([px.ravel(), py.ravel()], 1)
+    polygon = Path(np.concatenate([np.stack([lx, ly], 1), np.stack([rx, ry], 1)[::-1]]))
+    img[polygon.contains_points(points).reshape(size_px, size_px)] = ROAD
+    _draw_polyline(img, lx, ly, center, size_px, view_m, EDGE)
+    _draw_polyline(img, rx, ry, center, size_px, view_m, EDGE)
+    if rays and scenario.cfg.lidar_rays:
+        with torch.no_grad():
+            ranges = scenario.lidar(drive[slot:slot + 1])[0].cpu().numpy()
+        angles = yaw + np.arctan2(scenario.ray_sin.cpu().numpy(), scenario.ray_cos.cpu().numpy())
+        for r, a in zip(ranges, angles):
+            _draw_polyline(img, [x, x + r * math.cos(a)], [y, y + r * math.sin(a)], center,
+                           size_px, view_m, RAY)
+    c, s = math.cos(yaw), math.sin(yaw)
+    fwd = (px - x) * c + (py - y) * s
+    left = -(px - x) * s + (py - y) * c
+    img[(np.abs(fwd) <= CAR_LENGTH_M / 2) & (np.abs(left) <= CAR_WIDTH_M / 2)] = CAR
+    return img
+
+
+def save_png(img: np.ndarray, path) -> None:
+    """Write an RGB uint8 image as PNG."""
+    import matplotlib.image
+    matplotlib.image.imsave(str(path), img)
