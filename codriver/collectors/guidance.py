@@ -11,6 +11,18 @@ and writes
 - ``"action"``: the executed action, a = J * a_human + (1 - J) * a_agent (eq. 2),
 
 so that every collected batch carries J into the replay buffer (eq. 11).
+
+Usage (TD3 family; ``actor`` is the deterministic actor, ``explore`` it plus exploration noise)::
+
+    env = make_env("race", batch_size=256)
+    human = SimulatedHuman(AutopilotExpert(env), DeviationTrigger(0.5), delay_steps=2,
+                           release_steps=5, noise_std=0.05, action_spec=env.action_spec_unbatched, seed=1)
+    collector = Collector(env, HumanGuidance(explore, human), frames_per_batch=256 * 32,
+                          total_frames=-1, auto_register_policy_transforms=False)
+    for batch in collector:          # [B, T] with "action", ("agent", "action"), ("human", ...)
+        buffer.extend(batch.reshape(-1))
+
+Evaluate ``actor`` itself (no human) under ``set_exploration_type(DETERMINISTIC)``.
 """
 
 from __future__ import annotations
