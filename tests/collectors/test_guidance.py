@@ -167,8 +167,9 @@ def test_guidance_in_a_collector_over_the_race_env_with_the_autopilot_as_expert(
     delay = 2
     human = SimulatedHuman(AutopilotExpert(env), StateTrigger(track_position, 0.3), delay_steps=delay,
                            release_steps=5, budget_fraction=0.5, seed=0)
+    # no InitTracker here (as in the training app's factory): episode starts come from "episode"
     collector = Collector(env, HumanGuidance(explore, human), frames_per_batch=4 * 50, total_frames=4 * 100,
-                          auto_register_policy_transforms=True)
+                          auto_register_policy_transforms=False)
     data = torch.cat(list(collector), dim=1)
     collector.shutdown()
     intervene = data[HUMAN_INTERVENE].squeeze(-1)
