@@ -255,10 +255,12 @@ def _substep(s: tuple, steer_target, throttle, brake_torque, p: ParamTensors, h:
     vy_new = vy + h * dvy
     r_new = r + h * dr
 
+    # positions: trapezoidal velocities along the midpoint heading (second order; exact circles)
     yaw_mid = yaw + 0.5 * h * r_new
     cos_yaw, sin_yaw = torch.cos(yaw_mid), torch.sin(yaw_mid)
-    return (x + h * (vx_new * cos_yaw - vy_new * sin_yaw),
-            y + h * (vx_new * sin_yaw + vy_new * cos_yaw),
+    vx_mid, vy_mid = vx + 0.5 * h * dvx, vy + 0.5 * h * dvy
+    return (x + h * (vx_mid * cos_yaw - vy_mid * sin_yaw),
+            y + h * (vx_mid * sin_yaw + vy_mid * cos_yaw),
             yaw + h * r_new, vx_new, vy_new, r_new, steer, wf, wr, dvx - vy * r, dvy + vx * r)
 
 
