@@ -30,6 +30,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Categorical, Composite
 
 from codriver.collectors.humans.base import HumanSource
 from codriver.keys import ACTION, AGENT_ACTION, EPISODE, HUMAN_ACTION, HUMAN_INTERVENE
@@ -55,6 +56,10 @@ class HumanGuidance(TensorDictModuleBase):
         policy: a TensorDict module (or callable td -> td) that writes ``"action"``; its
             exploration (e.g. ``AdditiveGaussianModule``) stays on the agent action.
         human: the human source asked every step.
+        action_spec: the unbatched action spec; by default the human's or the policy's
+            ``action_spec`` (``SimulatedHuman``, ``NeutralPolicy``) or the ``"action"`` entry of the
+            policy's ``spec``. With it the module has a ``spec``, so a TorchRL ``Collector`` does not
+            call it on a dry run at construction, which would count as a step of the human.
 
     Episode starts reach the human source through ``reset(mask)``: from ``"is_init"`` (torchrl's
     ``InitTracker``, which ``Collector(..., auto_register_policy_transforms=True)`` adds) or, when
@@ -62,7 +67,7 @@ class HumanGuidance(TensorDictModuleBase):
     since the human's per-episode state (reaction delay, budget) would never reset.
     """
 
-    def __init__(self, policy, human: HumanSource) -> None:
+    def __init__(self, policy, human: HumanSource, *, action_spec=None) -> None:
         super().__init__()
         if not isinstance(human, HumanSource):
             raise TypeError(f"HumanGuidance: human must be a HumanSource, got {type(human).__name__}")
@@ -70,6 +75,14 @@ class HumanGuidance(TensorDictModuleBase):
         self.human = human
         self.in_keys = list(getattr(policy, "in_keys", []))
         self.out_keys = [ACTION, AGENT_ACTION, HUMAN_ACTION, HUMAN_INTERVENE]
+        for declared in (getattr(human, "action_spec", None), _policy_action_spec(policy)):
+            action_spec = declared if action_spec is None else action_spec
+        if action_spec is not None:
+            intervene = Categorical(2, shape=(*action_spec.shape[:-1], 1), dtype=torch.bool, device=action_spec.device)
+            self.spec = Composite(
+                {ACTION: action_spec.clone(), AGENT_ACTION: action_spec.clone(), HUMAN_ACTION: action_spec.clone(),
+                 HUMAN_INTERVENE: intervene}
+            )
         self._last_episode: torch.Tensor | None = None
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -110,6 +123,17 @@ class HumanGuidance(TensorDictModuleBase):
         return starts
 
 
+def _policy_action_spec(policy):
+    """The unbatched action spec a policy declares (``action_spec``, or ``spec["action"]``), or None."""
+    action_spec = getattr(policy, "action_spec", None)
+    if action_spec is not None:
+        return action_spec
+    spec = getattr(policy, "spec", None)
+    if isinstance(spec, Composite) and ACTION in spec.keys():
+        return spec[ACTION]
+    return None
+
+
 class NeutralPolicy(TensorDictModuleBase):
     """The no-input driver: writes a zero action (no steering, no pedal) of the unbatched
     ``action_spec``'s shape. Wrapped in ``HumanGuidance`` it lets a human source drive alone,
@@ -117,6 +141,7 @@ class NeutralPolicy(TensorDictModuleBase):
 
     def __init__(self, action_spec) -> None:
         super().__init__()
+        self.action_spec = action_spec
         self.action_shape = tuple(action_spec.shape)
         self.dtype = action_spec.dtype
         self.in_keys = []

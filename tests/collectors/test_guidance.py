@@ -166,9 +166,13 @@ def test_guidance_in_a_collector_over_the_race_env_with_the_autopilot_as_expert(
     track_position = ("info", "track_position")
     delay = 2
     human = SimulatedHuman(AutopilotExpert(env), StateTrigger(track_position, 0.3), delay_steps=delay,
-                           release_steps=5, budget_fraction=0.5, seed=0)
+                           release_steps=5, budget_fraction=0.5, action_spec=env.action_spec_unbatched, seed=0)
     # no InitTracker here (as in the training app's factory): episode starts come from "episode"
-    collector = Collector(env, HumanGuidance(explore, human), frames_per_batch=4 * 50, total_frames=4 * 100,
+    guidance = HumanGuidance(explore, human)
+    # with a spec the Collector does not probe the policy once at construction (a probe would count
+    # as the human's first step, and without InitTracker nothing would reset it)
+    assert set(guidance.spec.keys(True, True)) == {ACTION, AGENT_ACTION, HUMAN_ACTION, HUMAN_INTERVENE}
+    collector = Collector(env, guidance, frames_per_batch=4 * 50, total_frames=4 * 100,
                           auto_register_policy_transforms=False)
     data = torch.cat(list(collector), dim=1)
     collector.shutdown()
