@@ -8,7 +8,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector
-from torchrl.data import Bounded
+from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.modules import AdditiveGaussianModule
 
@@ -134,6 +134,12 @@ def test_guidance_in_a_collector_carries_the_keys_and_executes_the_mix(lane_env,
     flat = data.reshape(-1)
     human_steps = flat[HUMAN_INTERVENE].squeeze(-1)
     assert torch.allclose(flat[HUMAN_ACTION][human_steps], lane_expert(flat)[human_steps])
+    # a replay buffer carries J with each transition (eq. 11)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=64)
+    buffer.extend(flat)
+    sample = buffer.sample()
+    assert sample[HUMAN_INTERVENE].shape == (64, 1) and sample[HUMAN_INTERVENE].dtype == torch.bool
+    assert torch.equal(sample[ACTION], mix_actions(sample[AGENT_ACTION], sample[HUMAN_ACTION], sample[HUMAN_INTERVENE]))
 
 
 def test_guidance_keeps_the_exploration_type_of_the_policy(lane_env, lane_expert):
