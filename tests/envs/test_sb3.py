@@ -10,11 +10,16 @@ from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv, VecMonitor
 
 from codriver.envs import make_env
-from codriver.envs.sb3 import TERMINAL_OBSERVATION, TIME_LIMIT_TRUNCATED, SB3VecEnv, make_sb3_vec_env
+from codriver.envs.sb3 import (
+    TERMINAL_OBSERVATION,
+    TIME_LIMIT_TRUNCATED,
+    SB3VecEnv,
+    make_sb3_vec_env,
+)
 from codriver.keys import ACTION, DONE, NEXT, OBSERVATION, REWARD, TERMINATED, TRUNCATED
 
-# 1 s episodes (20 steps) from 30 m/s: full right lock at full throttle leaves the sprint track (terminated) before
-# the time limit, the other slots run into it (truncated).
+# 1 s episodes (20 steps) from 30 m/s: full right lock at full throttle leaves the sprint track
+# (terminated) before the time limit; the other slots run into it (truncated).
 ENV_KWARGS = {"track": "sprint", "max_time_s": 1.0, "start_speed_mps": 30.0}
 STEER_OFF, STEPS = 0, 45
 BANK = {"track": None, "road_bank_size": 8}
