@@ -1,7 +1,8 @@
 """Structured-config schemas of the training application, registered in Hydra's ConfigStore.
 
-Every group YAML under ``codriver/conf/<group>/`` starts with ``defaults: [<schema>, _self_]``, so
-its keys and value types are checked when Hydra composes the config: a misspelt key
+Every group YAML under ``codriver/conf/<group>/`` starts with
+``defaults: [/schema/<group>@_here_: <schema>, _self_]`` (schemas live in the ConfigStore group
+``schema/<group>``, so they are not choices of ``<group>`` themselves), so its keys and value types are checked when Hydra composes the config: a misspelt key
 (``algo.epoch=3``) or a wrong type (``algo.epochs=three``) fails at compose time and the error
 names the key. Groups and their schemas:
 
@@ -101,9 +102,10 @@ class CollectorSchema:
 
 @dataclass
 class PPOLossSchema:
-    """``ClipPPOLoss`` arguments; defaults are the race paper's (004) Tables A.3 / A.5."""
+    """``codriver.losses.ppo.PPOLoss`` (TorchRL ``ClipPPOLoss`` + GAE) arguments besides gamma and
+    lambda (from the algo node); defaults are the race paper's (004) Tables A.3 / A.5."""
 
-    _target_: str = "torchrl.objectives.ClipPPOLoss"
+    _target_: str = "codriver.losses.ppo.PPOLoss"
     _partial_: bool = True
     clip_epsilon: float = 0.2
     entropy_coeff: float = 0.01
@@ -157,7 +159,7 @@ class HugTD3LossSchema(TD3LossSchema):
     weighting: str = "hug"
     form: str = "paper"
     omega: float = 0.997
-    fixed_weight: float = 1.0
+    fixed_weight: float = 3.0
 
 
 @dataclass
@@ -440,7 +442,7 @@ def register() -> None:
     """Store every schema in Hydra's ConfigStore and register the ``resolve_device`` resolver."""
     cs = ConfigStore.instance()
     for group, name, node in _SCHEMAS:
-        cs.store(group=group, name=name, node=node)
+        cs.store(group=None if group is None else f"schema/{group}", name=name, node=node)
     if not OmegaConf.has_resolver("resolve_device"):
         OmegaConf.register_new_resolver("resolve_device", resolve_device)
 

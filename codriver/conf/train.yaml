@@ -12,6 +12,8 @@ defaults:
   - human: none        # before algo: guided algorithms switch it (override /human)
   - algo: ppo
   - _self_
+  - scale: full        # scale=smoke: seconds-long runs of any algo (after _self_: it wins)
+  - optional scale_algo: ${scale}_${algo}
 
 seed: 0
 device: auto

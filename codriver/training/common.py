@@ -11,13 +11,16 @@ Checkpoints (``checkpoints/last.pt`` and ``best.pt`` by ``checkpoint.best_metric
 atomically at batch boundaries every ``checkpoint.every_frames``.
 
 Resume (``resume=<run dir>``) continues from ``last.pt`` with the same results as the
-uninterrupted run: at every checkpoint boundary *both* runs re-seed the training env from
-``(seed, iteration)`` and reset it (``_restart_env``), and the torch / numpy / python RNG states
-saved in the checkpoint are restored on resume; networks, optimisers, the observation
-normaliser, the exploration schedule, the human source and (off-policy) the replay buffer are
-restored. What is therefore not continued across a checkpoint boundary is the episode each env slot
-was in: every slot starts a new episode there, in both runs. With a ``multi_sync`` collector the
-worker processes own their envs and the equivalence is not guaranteed.
+uninterrupted run, bit for bit on the same machine and thread count: at every checkpoint boundary
+the uninterrupted run resets every env slot (``_restart_env``), and the resumed run's new
+collector does the same reset; the checkpoint holds what that reset and everything after it
+depend on: the env's per-slot random streams and episode counters (counter-based RNG, so the
+reset draws the same roads and starts), the torch / numpy / python RNG states, networks, losses
+(target networks included), optimisers, the observation normaliser, the exploration schedule,
+the human source and (off-policy) the replay buffer. What is not continued across a checkpoint
+boundary is the episode each slot was in: every slot starts a new one there, in both runs. With a
+``multi_sync`` collector the worker processes own their envs: no reset at boundaries and no
+equivalence guarantee.
 """
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ from torchrl.envs import EnvBase, ObservationNorm, RewardSum, TransformedEnv
 from codriver.config import resolve_device
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
+from codriver.training.demonstrations import expert_action_fn
 from codriver.training.evaluation import episode_metrics, evaluate, first_episode_mask, summarize_metrics
 
 log = logging.getLogger("codriver.train")
@@ -83,6 +87,18 @@ def atomic_save(obj: Any, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+def env_slot_state(env: EnvBase) -> dict[str, torch.Tensor]:
+    """The per-slot random streams and episode counters of a ``DrivingEnv`` (counter-based RNG:
+    with them, the next reset of every slot draws exactly what it would have drawn)."""
+    base = getattr(env, "base_env", env)
+    return {"streams": base._streams.clone(), "episode": base._episode.clone()}
+
+
+def set_env_slot_state(env: EnvBase, state: dict[str, torch.Tensor]) -> None:
+    base = getattr(env, "base_env", env)
+    base._streams, base._episode = state["streams"].to(base.device), state["episode"].to(base.device)
 
 
 def fit_observation_norm(env: EnvBase, steps: int, min_scale: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -143,9 +159,7 @@ class Trainer(abc.ABC):
         """The human source of ``cfg.human`` around the env's autopilot, or None (``human=none``)."""
         if self.cfg.human is None or self.cfg.human.get("_target_") is None:
             return None
-        from codriver.training.demonstrations import expert_policy
-
-        expert = expert_policy(self.env, "autopilot")
+        expert = expert_action_fn(self.env, "autopilot")
         return instantiate(self.cfg.human)(expert=expert, action_spec=self.action_spec,
                                            seed=derived_seed(self.cfg.seed, "human"))
 
@@ -195,6 +209,7 @@ class Trainer(abc.ABC):
             "policy": self.eval_policy.state_dict(),
             "modules": self.modules_state(),
             "human": None if self.human is None else self.human.state_dict(),
+            "env_slots": env_slot_state(self.env),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -202,6 +217,7 @@ class Trainer(abc.ABC):
         self.load_modules_state(state["modules"])
         if self.human is not None:
             self.human.load_state_dict(state["human"])
+        set_env_slot_state(self.env, state["env_slots"])
         set_rng_state(state["rng"])
 
     @abc.abstractmethod
@@ -252,8 +268,6 @@ class Trainer(abc.ABC):
         collector = self.collector_spec.make(self.collector_env(), self.policy, total_frames=remaining,
                                              device=self.device)
         self._collector = collector
-        if self.frames > 0:
-            self._restart_env()
         try:
             yield from collector
         finally:
@@ -266,11 +280,9 @@ class Trainer(abc.ABC):
         return _EnvFactory(cfg, obs_norm, device)
 
     def _restart_env(self) -> None:
-        """Re-seed the training env from (seed, iteration) and start new episodes in every slot."""
-        if self.collector_spec.kind != "sync":
-            return
-        self.env.set_seed(derived_seed(self.cfg.seed, "env", self.iteration))
-        self._collector.reset()
+        """Start new episodes in every slot (a checkpoint boundary; see the module docstring)."""
+        if self.collector_spec.kind == "sync":
+            self._collector.reset()
 
     def frames_in(self, batch: TensorDictBase) -> int:
         return batch.numel()

@@ -13,17 +13,27 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from codriver.collectors.demonstrations import load_demonstrations, record_demonstrations
+from codriver.envs.autopilot import AutopilotPolicy
 from codriver.keys import ACTION, OBSERVATION
 
 EXPERT_SOURCES = ("autopilot",)
 
 
 def expert_policy(env, source: str):
-    """The env's scripted expert as a TensorDict policy writing ``ACTION``."""
+    """The env's scripted expert as a TensorDict policy writing ``ACTION`` (``AutopilotPolicy``)."""
     if source not in EXPERT_SOURCES:
         raise ValueError(f"demonstrations.source: unknown {source!r}; choose one of {EXPERT_SOURCES}")
-    base = getattr(env, "base_env", env)
-    return base.autopilot_policy()
+    return AutopilotPolicy(getattr(env, "base_env", env))
+
+
+def expert_action_fn(env, source: str):
+    """The expert as ``expert(td) -> action [B, A]`` (a simulated human's expert); leaves ``td`` alone."""
+    policy = expert_policy(env, source)
+
+    def expert(td: TensorDictBase) -> torch.Tensor:
+        return policy(TensorDict({}, batch_size=td.batch_size, device=td.device)).get(ACTION)
+
+    return expert
 
 
 def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:

@@ -12,7 +12,6 @@ from typing import Any
 import torch
 from hydra.utils import instantiate
 from tensordict import TensorDictBase
-from torchrl.objectives import ValueEstimators
 
 from codriver.collectors.factory import replay_buffer
 from codriver.training.common import Trainer
@@ -27,7 +26,7 @@ def linear_lr(lr_start: float, lr_end: float, frames: int, total_frames: int) ->
 
 
 class OnPolicyTrainer(Trainer):
-    """PPO through ``ClipPPOLoss`` with GAE (``algo.loss`` holds the loss arguments)."""
+    """PPO through ``codriver.losses.ppo.PPOLoss`` (``ClipPPOLoss`` + GAE; ``algo.loss`` holds its arguments)."""
 
     family = "on_policy"
 
@@ -40,8 +39,8 @@ class OnPolicyTrainer(Trainer):
         self.actor, self.critic = self.network.ppo_actor_critic(self.obs_dim, self.action_spec)
         self.actor.to(self.device)
         self.critic.to(self.device)
-        self.loss = instantiate(algo.loss)(actor_network=self.actor, critic_network=self.critic)
-        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=algo.gamma, lmbda=algo.gae_lambda)
+        self.loss = instantiate(algo.loss)(actor_network=self.actor, critic_network=self.critic, gamma=algo.gamma,
+                                           lmbda=algo.gae_lambda)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
         self.minibatches = replay_buffer(fpb, algo.minibatch_size, self.device, without_replacement=True)
 

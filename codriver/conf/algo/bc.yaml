@@ -2,6 +2,6 @@
 # TanhNormal actor, on a demonstration set (algo.demonstrations.path) or on frames the env's
 # autopilot records at start.
 defaults:
-  - bc_algo
+  - /schema/algo@_here_: bc_algo
   - _self_
 name: bc

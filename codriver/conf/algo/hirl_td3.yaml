@@ -1,7 +1,7 @@
 # HI-RL (Hug-DRL's baseline, seed 000): plain TD3 on the executed (human) actions, plus a reward
 # penalty of -10 at the first step of every intervention (Hug-DRL code: reward_shaping).
 defaults:
-  - hug_td3_algo
+  - /schema/algo@_here_: hug_td3_algo
   - override /human@_global_.human: simulated
   - _self_
 name: hirl_td3

@@ -3,7 +3,7 @@
 # J * phi * ||a_human - pi(s)||^2 with phi = omega^l (max(exp(Q1(s,a_h) - Q1(s,pi(s))), 1) - 1)
 # (eqs. 8-9). Needs a human source: the simulated human by default.
 defaults:
-  - hug_td3_algo
+  - /schema/algo@_here_: hug_td3_algo
   - override /human@_global_.human: simulated
   - _self_
 name: hug_td3

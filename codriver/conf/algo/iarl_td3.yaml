@@ -1,10 +1,9 @@
 # IA-RL (Hug-DRL's baseline, seed 000): TD3 with human guidance and a constant imitation weight
 # on intervened samples.
 defaults:
-  - hug_td3_algo
+  - /schema/algo@_here_: hug_td3_algo
   - override /human@_global_.human: simulated
   - _self_
 name: iarl_td3
 loss:
   weighting: fixed
-  fixed_weight: 1.0

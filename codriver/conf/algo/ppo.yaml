@@ -3,7 +3,7 @@
 # Epochs and minibatch are sized for a large batched env (B x T frames per batch) instead of
 # the paper's 24 TORCS instances (n_steps 2048, 10 epochs, minibatch 512).
 defaults:
-  - ppo_algo
+  - /schema/algo@_here_: ppo_algo
   - _self_
 name: ppo
 epochs: 4

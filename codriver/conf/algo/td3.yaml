@@ -1,6 +1,6 @@
 # Vanilla TD3 (Fujimoto et al. 2018; the baseline of Hug-DRL, seed 000): twin critics, target
 # smoothing noise 0.2 clipped at 0.5, actor every 2nd critic update, soft targets tau 0.005.
 defaults:
-  - td3_algo
+  - /schema/algo@_here_: td3_algo
   - _self_
 name: td3

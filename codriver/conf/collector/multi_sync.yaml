@@ -1,6 +1,6 @@
 # torchrl MultiSyncCollector: num_workers processes, each with its own batched env of num_envs.
 defaults:
-  - collector
+  - /schema/collector@_here_: collector
   - _self_
 kind: multi_sync
 num_workers: 2

@@ -1,6 +1,6 @@
 # One torchrl Collector stepping the batched env in this process: B envs x T steps per batch.
 defaults:
-  - collector
+  - /schema/collector@_here_: collector
   - _self_
 kind: sync
 num_envs: 512

@@ -1,4 +1,4 @@
 # Nobody guides the agent.
 defaults:
-  - no_human
+  - /schema/human@_here_: no_human
   - _self_

@@ -2,7 +2,7 @@
 # control when the agent's action deviates from it by more than the threshold, after a 100 ms
 # reaction delay (2 steps at 20 Hz), holding control for at least 5 steps, with action noise.
 defaults:
-  - simulated_human
+  - /schema/human@_here_: simulated_human
   - _self_
 trigger:
   threshold: 0.5

@@ -1,4 +1,4 @@
 # MCAP file run.mcap in the Hydra run directory (scalars, config, git revision, eval scenes).
 defaults:
-  - mcap_logger
+  - /schema/logger@_here_: mcap_logger
   - _self_

@@ -1,4 +1,4 @@
 # No file logging; the console progress bar stays.
 defaults:
-  - no_logger
+  - /schema/logger@_here_: no_logger
   - _self_

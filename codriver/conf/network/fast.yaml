@@ -1,6 +1,6 @@
 # Default for the 15-minute race target on 2 CPU cores: two 256-wide tanh layers per network.
 defaults:
-  - network
+  - /schema/network@_here_: network
   - _self_
 shared: []
 actor: [256, 256]

@@ -1,6 +1,6 @@
 # Lane-change paper (003) Sec. 2: separate actor and critic MLPs 500-300-100, tanh.
 defaults:
-  - network
+  - /schema/network@_here_: network
   - _self_
 shared: []
 actor: [500, 300, 100]

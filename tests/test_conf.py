@@ -1,0 +1,191 @@
+"""The Hydra config tree: every option of every group and every experiment preset composes and
+instantiates (a real Trainer build: env, networks, loss, optimisers, human, demonstrations);
+wrong keys and wrong types fail at compose time naming the key."""
+from __future__ import annotations
+
+import pytest
+import torch
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.errors import ConfigCompositionException, InstantiationException
+from hydra.utils import instantiate
+from omegaconf import OmegaConf, open_dict
+
+from codriver.collectors.factory import CollectorSpec
+from codriver.config import register
+from codriver.networks import NetworkSpec
+from codriver.training import TRAINERS, trainer_class
+
+register()
+GROUPS = ("env", "algo", "network", "collector", "logger", "human", "scale")
+TINY = ["+experiment=smoke", "collector.num_envs=4", "collector.steps_per_env=32", "eval.episodes=1",
+        "obs_norm.init_steps=2", "env.road_bank_size=2"]
+"""Small enough that building a Trainer takes a fraction of a second."""
+
+
+def _options(group: str) -> list[str]:
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        return sorted(GlobalHydra.instance().config_loader().get_group_options(group))
+
+
+OPTIONS = {group: _options(group) for group in (*GROUPS, "experiment")}
+
+
+def _compose(overrides: list[str], keep_hydra: bool = False):
+    """The composed ``train`` config as the app receives it (``hydra`` node set aside)."""
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        cfg = compose("train", overrides=overrides, return_hydra_config=True)
+    HydraConfig.instance().set_config(cfg)
+    if not keep_hydra:
+        with open_dict(cfg):
+            del cfg["hydra"]
+    return cfg
+
+
+def _build(cfg, tmp_path):
+    OmegaConf.resolve(cfg)
+    assert not OmegaConf.missing_keys(cfg)
+    return trainer_class(cfg.algo.family)(cfg, tmp_path)
+
+
+def test_every_group_has_options():
+    for group in (*GROUPS, "experiment"):
+        assert OPTIONS[group], group
+    assert set(OPTIONS["algo"]) == {"ppo", "td3", "hug_td3", "iarl_td3", "hirl_td3", "bc", "gail_ppo"}
+    assert set(OPTIONS["env"]) == {"race", "tor"}
+    assert {"smoke", "race_paper"} <= set(OPTIONS["experiment"])
+
+
+def test_default_is_ppo_on_race():
+    cfg = _compose([])
+    assert cfg.algo.name == "ppo" and cfg.env.scenario == "race" and cfg.env.track is None
+    assert cfg.human._target_ is None and cfg.logger._target_.endswith("MCAPLogger")
+
+
+@pytest.mark.parametrize("algo", OPTIONS["algo"])
+@pytest.mark.parametrize("env", OPTIONS["env"])
+def test_algo_x_env_builds(algo, env, tmp_path):
+    cfg = _compose([*TINY, f"algo={algo}", f"env={env}", "logger=none", *_small_demos(algo)])
+    trainer = _build(cfg, tmp_path)
+    assert trainer.family == cfg.algo.family and isinstance(trainer, TRAINERS[cfg.algo.family])
+    td = trainer.env.reset()
+    trainer.policy(td)
+    assert td["action"].shape == (4, trainer.action_spec.shape[-1])
+    assert (trainer.human is not None) == (cfg.human._target_ is not None)
+
+
+def _small_demos(algo: str) -> list[str]:
+    return ["algo.demonstrations.frames=64"] if algo in ("bc", "gail_ppo") else []
+
+
+@pytest.mark.parametrize("group", ["network", "collector", "logger", "human"])
+def test_group_options_instantiate(group, tmp_path):
+    algo = "td3" if group == "human" else "ppo"
+    for option in OPTIONS[group]:
+        logger = [f"logger.log_dir={tmp_path}"] if group == "logger" and option != "none" else ["logger=none"]
+        cfg = _compose([*TINY, f"algo={algo}", f"{group}={option}", *logger])
+        if group == "network":
+            assert isinstance(instantiate(cfg.network), NetworkSpec)
+            _build(cfg, tmp_path)
+        elif group == "collector":
+            spec = instantiate(cfg.collector)
+            assert isinstance(spec, CollectorSpec)
+            assert spec.frames_per_batch == spec.workers * cfg.collector.num_envs * cfg.collector.steps_per_env
+        elif group == "logger" and option == "none":
+            assert cfg.logger._target_ is None
+        elif group == "logger":
+            logger = instantiate(cfg.logger)
+            logger.log_scalar("train/x", 1.0, step=0)
+            logger.shutdown()
+            assert (tmp_path / "run.mcap").is_file()
+        else:
+            _build(cfg, tmp_path)
+
+
+@pytest.mark.parametrize("experiment", OPTIONS["experiment"])
+def test_experiment_presets_build(experiment, tmp_path):
+    cfg = _compose([f"+experiment={experiment}", "collector.num_envs=4", "collector.steps_per_env=32",
+                    "eval.episodes=1", "obs_norm.init_steps=2", "logger=none", "env.road_bank_size=2"])
+    if "minibatch_size" in cfg.algo:
+        cfg.algo.minibatch_size = 32
+    if "demonstrations" in cfg.algo:
+        cfg.algo.demonstrations.frames = 64
+    _build(cfg, tmp_path)
+
+
+def test_smoke_scales_every_algo():
+    for algo in OPTIONS["algo"]:
+        cfg = _compose(["+experiment=smoke", f"algo={algo}"])
+        assert cfg.total_frames <= 4096 and cfg.collector.num_envs <= 16
+        if cfg.algo.family == "off_policy":
+            assert cfg.algo.init_random_frames < cfg.total_frames
+        if "minibatch_size" in cfg.algo:
+            assert cfg.algo.minibatch_size <= cfg.collector.num_envs * cfg.collector.steps_per_env
+
+
+def test_guided_algos_switch_the_human_and_the_cli_wins():
+    assert _compose(["algo=hug_td3"]).human._target_.endswith("SimulatedHuman")
+    assert _compose(["algo=td3"]).human._target_ is None
+    assert _compose(["algo=hug_td3", "human.noise_std=0.3"]).human.noise_std == 0.3
+    assert _compose(["algo=hug_td3", "human=none"]).human._target_ is None
+
+
+def test_guided_algo_without_human_fails_naming_the_fix(tmp_path):
+    cfg = _compose([*TINY, "algo=hug_td3", "human=none", "logger=none"])
+    with pytest.raises(ValueError, match="human=simulated"):
+        _build(cfg, tmp_path)
+
+
+@pytest.mark.parametrize("override, key", [
+    ("algo.epoch=3", "algo.epoch"),
+    ("algo.epochs=three", "algo.epochs"),
+    ("algo.loss.clip_epsilon=wide", "algo.loss.clip_epsilon"),
+    ("env.lidar_ray=9", "env.lidar_ray"),
+    ("env.lidar_rays=many", "env.lidar_rays"),
+    ("collector.num_envs=1.5", "collector.num_envs"),
+    ("network.actor=[64,x]", "network.actor"),
+    ("eval.episodes=some", "eval.episodes"),
+])
+def test_wrong_key_or_type_fails_at_compose_naming_the_key(override, key):
+    with pytest.raises(ConfigCompositionException) as error:
+        _compose([override])
+    message = str(error.value) + str(error.value.__cause__)
+    assert key in message
+
+
+def test_bad_values_fail_at_instantiate_naming_the_field():
+    with pytest.raises(InstantiationException, match="network.activation: unknown 'sigmoidish'"):
+        instantiate(_compose(["network.activation=sigmoidish"]).network)
+    with pytest.raises(InstantiationException, match="collector.kind: unknown 'async_magic'"):
+        instantiate(_compose(["collector.kind=async_magic"]).collector)
+
+
+def test_network_presets_match_the_papers():
+    race = _compose(["network=race_paper"]).network
+    assert list(race.shared) == [300, 600, 600] and list(race.critic) == [600] and race.activation == "relu"
+    lane = _compose(["network=lane_change"]).network
+    assert list(lane.actor) == [500, 300, 100] == list(lane.critic) and lane.activation == "tanh"
+    actor, critic = instantiate(race).ppo_actor_critic(10, _bounded(2))
+    shared = {id(p) for p in actor.parameters()} & {id(p) for p in critic.parameters()}
+    assert len(shared) == 6  # 3 shared Linear layers: weight + bias
+
+
+def _bounded(n):
+    from torchrl.data import Bounded
+
+    return Bounded(-torch.ones(n), torch.ones(n), shape=(n,))
+
+
+def test_sweep_dirs_named_from_choices_and_seed():
+    cfg = _compose(["algo=td3", "seed=2"], keep_hydra=True)
+    assert cfg.hydra.sweep.subdir == "algo=td3,seed=2"
+    assert "race_td3_seed2" in cfg.hydra.run.dir
+
+
+def test_launchers_compose():
+    joblib = _compose(["hydra/launcher=joblib"], keep_hydra=True).hydra.launcher
+    assert "joblib" in joblib._target_
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    slurm = _compose(["hydra/launcher=slurm"], keep_hydra=True).hydra.launcher
+    assert "submitit" in slurm._target_ and slurm.timeout_min == 240
