@@ -14,12 +14,12 @@ rate, seed 004 Table A.3) in ``substeps`` physics substeps. Per substep:
    ``blend_high_mps`` (kinematic alone below ``blend_low_mps``), then positions.
 
 Numerical scheme. The tyre forces are stiff (wheel inertia ~1 kg m^2 against a slip stiffness of
-~10^5 N): the wheel spin uses a linearly implicit Euler step with the tyre's secant stiffness
-F / slip (frozen within the substep; always >= 0). That is exact for a linear tyre and never
-moves the wheel past free rolling in one substep, so wheels lock and spin without oscillating at
-any speed. Body velocities use explicit Euler where h J <= 0.5 (J: the tyre decay rate) and a
-linearly implicit step on the stiffer remainder (``implicit_factor``), so any parameters and
-substep counts stay stable. Slip denominators are floored at ``V_EPS_MPS``, so
+~10^5 N): the wheel spin uses a linearly implicit Euler step with the tyre's tangent slip
+stiffness (clipped at 0 past the peak, where spin-up is physically unstable), and the tyre's own
+torque may move the wheel toward free rolling but never past it in one substep, so wheels lock
+and spin without oscillating at any speed. Body velocities use explicit Euler where h J <= 0.5
+(J: the tyre decay rate the body feels through its wheels) and a linearly implicit step on the
+stiffer remainder (``implicit_factor``), so any parameters and substep counts stay stable. Slip denominators are floored at ``V_EPS_MPS``, so
 nothing divides by ~0 at a standstill. Everything is branch-free (``torch.where``) elementwise
 arithmetic on [B] tensors and compiles with ``torch.compile(fullgraph=True)``.
 """
@@ -33,8 +33,9 @@ from codriver.envs.vehicle import GRAVITY_MPS2, ParamTensors, VehicleParams, Veh
 
 CONTROL_DT_S = 0.05
 """Control period, s (20 Hz, race paper Table A.3)."""
-DEFAULT_SUBSTEPS = 10
-"""Physics substeps per control step (5 ms each; the tests check stability and closed forms)."""
+DEFAULT_SUBSTEPS = 5
+"""Physics substeps per control step (10 ms each). Results agree with 40 substeps within 0.5 %
+(braking distance, ABS/TC launch) and 3 % (full-throttle wheel-spin launch)."""
 V_EPS_MPS = 2.0
 """Floor of the slip denominators |v_wheel|, m/s (low-speed slip regularisation)."""
 ROLLING_SMOOTHING_MPS = 0.5
@@ -56,36 +57,41 @@ def pacejka(slip, b, c, d, e):
     return d * torch.sin(c * torch.atan(x - e * (x - torch.atan(x))))
 
 
-def magic_ratio(s, c, e):
-    """f(s) / s for the unit magic formula f(s) = sin(C atan(s - E (s - atan s))), s >= 0.
-
-    Tends to C as s -> 0 (s is floored at 1e-4, where the relative error is < 1e-7).
-    """
-    s = s.clamp_min(_MIN_NORMALISED_SLIP)
-    return torch.sin(c * torch.atan(s - e * (s - torch.atan(s)))) / s
-
-
 def combined_slip_coefficients(slip_ratio, tan_slip_angle, long_b, long_c, long_e,
                                lat_b, lat_c, lat_e):
-    """Secant stiffnesses (kx, ky) of the combined-slip tyre: Fx = mu Fz kx kappa, Fy = mu Fz ky tan(alpha).
+    """Secant stiffnesses (kx, ky): Fx = mu Fz kx kappa and Fy = mu Fz ky tan(alpha), and the
+    tangent stiffness kx_tangent = dFx / dkappa / (mu Fz).
 
     With normalised slips sx = B_long kappa, sy = B_lat tan(alpha) and s = |(sx, sy)|, the force
     is the magic formula of the combined slip magnitude along the slip direction:
-    Fx = D f_long(s) sx / s and Fy = D f_lat(s) sy / s with D = mu Fz. For pure slip this is exactly
-    ``pacejka``; combined, (Fx / D)^2 + (Fy / D)^2 <= 1 (the friction ellipse, here a circle since
-    both directions share mu), and a locked or spinning wheel loses its lateral force.
+    Fx = D f_long(s) sx / s and Fy = D f_lat(s) sy / s, with D = mu Fz and the unit magic formula
+    f(s) = sin(C atan(s - E (s - atan s))). For pure slip this is exactly ``pacejka``; combined,
+    (Fx / D)^2 + (Fy / D)^2 <= 1 (the friction ellipse, here a circle since both directions share
+    mu), and a locked or spinning wheel loses its lateral force. s is floored at 1e-4, where
+    f(s) / s = C within a relative 1e-7.
+    Tangent: dFx/dsx / D = f'(s) (sx/s)^2 + f(s)/s (1 - (sx/s)^2), negative past the peak.
     """
     sx = long_b * slip_ratio
     sy = lat_b * tan_slip_angle
-    s = torch.sqrt(sx * sx + sy * sy)
-    return long_b * magic_ratio(s, long_c, long_e), lat_b * magic_ratio(s, lat_c, lat_e)
+    s = torch.sqrt(sx * sx + sy * sy).clamp_min(_MIN_NORMALISED_SLIP)
+    atan_s = torch.atan(s)
+    inv_s = 1.0 / s
+    phi_long = s - long_e * (s - atan_s)
+    angle_long = long_c * torch.atan(phi_long)
+    g_long = torch.sin(angle_long) * inv_s
+    f_lat = torch.sin(lat_c * torch.atan(s - lat_e * (s - atan_s)))
+    df_long = (long_c * torch.cos(angle_long) / (1.0 + phi_long * phi_long)
+               * (1.0 - long_e + long_e / (1.0 + s * s)))
+    cos2 = (sx * inv_s) ** 2
+    return (long_b * g_long, lat_b * f_lat * inv_s,
+            long_b * (df_long * cos2 + g_long * (1.0 - cos2)))
 
 
 def combined_slip_forces(slip_ratio, tan_slip_angle, fz_n, mu, long_b, long_c, long_e,
                          lat_b, lat_c, lat_e):
     """Combined-slip tyre forces (Fx, Fy) in N, see ``combined_slip_coefficients``."""
-    kx, ky = combined_slip_coefficients(slip_ratio, tan_slip_angle, long_b, long_c, long_e,
-                                        lat_b, lat_c, lat_e)
+    kx, ky, _ = combined_slip_coefficients(slip_ratio, tan_slip_angle, long_b, long_c, long_e,
+                                           lat_b, lat_c, lat_e)
     peak_n = mu * fz_n
     return peak_n * kx * slip_ratio, peak_n * ky * tan_slip_angle
 
@@ -126,18 +132,22 @@ def drive_force_limit(throttle, omega_front_radps, omega_rear_radps, params: Veh
     return throttle * torch.minimum(p.max_drive_force_n, p.max_power_w / wheel_speed)
 
 
-def axle_update(omega, v_long, v_lat, fz, drive_torque, brake_torque, tyre, params: VehicleParams,
-                h_s: float):
+def axle_update(omega, v_long, v_lat, fz, drive_torque, brake_torque, tyre, accel_long,
+                params: VehicleParams, h_s: float):
     """One substep of one axle: new wheel spin and the tyre forces on the body.
 
     omega [B] rad/s; v_long, v_lat [B] m/s: velocity of the axle in the wheel frame; fz [B] N;
     drive_torque, brake_torque [B] N m (>= 0); tyre: the axle's Pacejka coefficients
-    (long_b, long_c, long_e, lat_b, lat_c, lat_e). Returns (omega_new, fx, fy, kx, ky): forces in
-    the wheel frame (N) and their secant stiffnesses -dFx/dv_long, -dFy/dv_lat (N s/m).
+    (long_b, long_c, long_e, lat_b, lat_c, lat_e); accel_long [B] m/s^2: the car's last
+    longitudinal acceleration, with which ideal ABS and TC predict the axle's ground speed at the
+    end of the substep (so they hold their slip target at any substep length). Returns (omega_new, fx, fy, kx, ky): forces in
+    the wheel frame (N) and their stiffnesses -dFx/dv_long, -dFy/dv_lat (N s/m) as the body feels
+    them (with the wheel's implicit response), for the implicit body update.
 
-    Wheel: I d(omega)/dt = T_drive - T_brake - R Fx. With Fx = kx (omega R - v) (kx = D kx' /
-    max(|v|, V_EPS) frozen), the implicit Euler step is omega + h (T_drive - R Fx) / (I + h R^2 kx).
-    The brake then acts as Coulomb friction: it can stop the wheel (lock it) but never reverse it.
+    Wheel: I d(omega)/dt = T_drive - T_brake - R Fx(omega). Linearly implicit Euler with the
+    tangent stiffness k = max(dFx/d(omega R), 0): omega + h (T_drive - R Fx) / (I + h R^2 k); the
+    tyre's part of the step is clipped so it cannot carry the wheel past free rolling. The brake
+    then acts as Coulomb friction: it can stop the wheel (lock it) but never reverse it.
     Ideal traction control drops the drive torque beyond slip ``tc_slip_ratio``; ideal ABS drops
     the brake torque beyond slip -``abs_slip_ratio`` (in the direction of travel).
     """
@@ -146,22 +156,30 @@ def axle_update(omega, v_long, v_lat, fz, drive_torque, brake_torque, tyre, para
     inv_denom = 1.0 / v_long.abs().clamp_min(V_EPS_MPS)
     slip_speed = omega * radius - v_long
     tan_alpha = -v_lat * inv_denom
-    kx, ky = combined_slip_coefficients(slip_speed * inv_denom, tan_alpha, *tyre)
+    kx, ky, kx_tangent = combined_slip_coefficients(slip_speed * inv_denom, tan_alpha, *tyre)
     peak_n = p.friction_mu * fz
-    kx_n = peak_n * kx * inv_denom  # N per m/s of slip speed
-    step = h_s / (p.wheel_inertia_kgm2 + h_s * radius * radius * kx_n)
-    tyre_only = omega - step * radius * kx_n * slip_speed
+    kx_n = peak_n * kx * inv_denom  # N per m/s of slip speed (secant: Fx = kx_n slip_speed)
+    kx_tangent_n = peak_n * kx_tangent.clamp_min(0.0) * inv_denom
+    step = h_s / (p.wheel_inertia_kgm2 + h_s * radius * radius * kx_tangent_n)
+    # the tyre alone drives the wheel toward free rolling and never past it
+    gap = slip_speed.abs() / radius
+    tyre_only = omega + (-step * radius * kx_n * slip_speed).clamp(-gap, gap)
     free = tyre_only + step * drive_torque
-    tc_limit = (v_long + p.tc_slip_ratio / inv_denom) / radius
+    v_next = v_long + h_s * accel_long
+    denom_next = v_next.abs().clamp_min(V_EPS_MPS)
+    tc_limit = (v_next + p.tc_slip_ratio * denom_next) / radius
     free = torch.where(p.tc_on > 0.5, torch.minimum(free, torch.maximum(tyre_only, tc_limit)), free)
     brake_step = step * brake_torque
     braked = free - free.clamp(-brake_step, brake_step)
-    abs_limit = (v_long - torch.sign(v_long) * p.abs_slip_ratio / inv_denom) / radius
+    abs_limit = (v_next - torch.sign(v_long) * p.abs_slip_ratio * denom_next) / radius
     with_abs = abs_limit.clamp(torch.minimum(braked, free), torch.maximum(braked, free))
     omega_new = torch.where(p.abs_on > 0.5, with_abs, braked)
     fx, fy = friction_ellipse(kx_n * (omega_new * radius - v_long), peak_n * ky * tan_alpha,
                               peak_n, peak_n)
-    return omega_new, fx, fy, kx_n, peak_n * ky * inv_denom
+    # the body feels the longitudinal stiffness through the wheel: a spinning wheel follows the
+    # ground speed within the substep (dFx/dv = -kx I / (I + h R^2 kx)); a locked one does not
+    kx_body = torch.where(omega_new == 0.0, kx_n, kx_tangent_n * p.wheel_inertia_kgm2 * step / h_s)
+    return omega_new, fx, fy, kx_body, peak_n * ky * inv_denom
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,11 +242,11 @@ def _substep(s: tuple, steer_target, throttle, brake_torque, p: ParamTensors, h:
     wf, fxf, fyf, kxf, kyf = axle_update(
         omega_f, vx * cs + v_front_lat * sn, v_front_lat * cs - vx * sn, fz_f, drive_f, brake_f,
         (p.front_long_b, p.front_long_c, p.front_long_e, p.front_lat_b, p.front_lat_c,
-         p.front_lat_e), p, h)
+         p.front_lat_e), ax, p, h)
     wr, fxr, fyr, kxr, kyr = axle_update(
         omega_r, vx, vy - b * r, fz_r, drive - drive_f, brake_torque - brake_f,
         (p.rear_long_b, p.rear_long_c, p.rear_long_e, p.rear_lat_b, p.rear_lat_c, p.rear_lat_e),
-        p, h)
+        ax, p, h)
 
     resist = (p.drag_coef_kgpm * vx * vx.abs()
               + p.rolling_resistance_coef * (fz_f + fz_r) * torch.tanh(vx / ROLLING_SMOOTHING_MPS))

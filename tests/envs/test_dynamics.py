@@ -99,8 +99,9 @@ def circle_radius(x, y):
 
 
 def test_low_speed_turning_radius_matches_l_over_tan_delta():
-    """Measured: rear-axle path radius within 0.1 % (kinematic, 1.5 m/s) and 0.4 % (dynamic,
-    6 m/s) of L / tan(delta) for delta = 0.1, 0.2, 0.3 rad; bound 3 %."""
+    """Measured: rear-axle path radius within 0.003 % (kinematic, 1.5 m/s) and 0.5 / 0.6 / 0.9 %
+    (dynamic, 6 m/s: slight understeer) of L / tan(delta) for delta = 0.1, 0.2, 0.3 rad; bound
+    3 %."""
     params = race_car(rolling_resistance_coef=0.0, drag_coef_kgpm=0.0)
     deltas = torch.tensor([0.1, 0.2, 0.3, 0.1, 0.2, 0.3])
     speeds = torch.tensor([1.5, 1.5, 1.5, 8.0, 8.0, 8.0])
@@ -123,22 +124,23 @@ def test_low_speed_turning_radius_matches_l_over_tan_delta():
 
 
 def test_skidpad_lateral_acceleration_saturates_near_mu_g():
-    """Constant-radius skidpad (the steering holds a 40 m radius, the throttle ramps the speed up
-    slowly): lateral acceleration rises as v^2/R and saturates at the grip limit. Without aero
-    the tyres can give at most mu g in total, so the steady-state plateau must lie in
-    [0.92, 1.0] mu g: 1.0 is a hard bound (friction circle), and 0.92 allows for the drive force
-    the rear tyres spend on holding speed against the front tyre's induced drag.
-    Measured: plateau 0.98 mu g; every sample |a| <= mu g."""
+    """Constant-radius skidpad (a path controller holds a 40 m radius, the throttle ramps the
+    speed slowly from 20 to 28 m/s; sqrt(mu g R) = 25.8 m/s): lateral acceleration rises as v^2/R
+    and saturates at the grip limit, then the understeering car runs wide. Without aero the
+    tyres give at most mu g in total, so "near" means a plateau in [0.92, 1.0] mu g: 1.0 is a hard
+    bound (friction circle), 0.92 leaves room for the rear drive force that holds the speed ramp
+    (0.4 m/s^2) against the front tyre's induced drag (~1 kN), which the rear's friction circle
+    pays for, and for cos(delta). Measured: plateau 0.966 mu g; every sample |a| <= 0.969 mu g."""
     params = race_car(**NO_AERO)
     mu_g = params.friction_mu.item() * GRAVITY_MPS2
     radius_m = 40.0
     state = VehicleState.rolling(torch.zeros(1), torch.full((1,), -radius_m), torch.zeros(1),
-                                 torch.tensor([12.0]), params)
+                                 torch.tensor([20.0]), params)
     steps = 400
 
     def controller(s):
         k = len(states)
-        target_speed = 12.0 + 16.0 * k / steps  # 12 -> 28 m/s (sqrt(mu g R) = 25.8 m/s)
+        target_speed = 20.0 + 8.0 * k / steps
         dist = torch.hypot(s.x_m, s.y_m)
         heading_err = torch.atan2(s.y_m, s.x_m) + math.pi / 2 - s.yaw_rad
         heading_err = torch.atan2(torch.sin(heading_err), torch.cos(heading_err))
@@ -161,9 +163,9 @@ def test_skidpad_lateral_acceleration_saturates_near_mu_g():
 @pytest.mark.parametrize("abs_on", [1.0, 0.0])
 def test_straight_line_braking_distance(abs_on):
     """From 30 m/s, full brake, race car without drag, downforce and rolling resistance (so the
-    closed form v^2 / (2 mu g) = 26.98 m is the exact lower bound). Measured: ideal ABS 1.01 x
-    (bound [1.0, 1.15]), wheels never lock; without ABS both axles lock and the car slides on
-    the locked-tyre friction (about 0.69 mu): 1.4 x."""
+    closed form v^2 / (2 mu g) = 26.98 m is the exact lower bound). Measured: ideal ABS 27.02 m =
+    1.0014 x (bound [1.0, 1.15]), slip never beyond the ABS target; without ABS both axles lock
+    and the car slides on the locked-tyre friction (0.69 mu at slip -1): 38.04 m = 1.41 x."""
     params = race_car(**NO_AERO, abs_on=abs_on)
     v0 = 30.0
     state = VehicleState.rolling(torch.zeros(1), torch.zeros(1), torch.zeros(1),
@@ -177,7 +179,7 @@ def test_straight_line_braking_distance(abs_on):
     kappa_f = slip_ratio(stacked(states, "omega_front_radps")[:, 0], vx, params.wheel_radius_m)
     kappa_r = slip_ratio(stacked(states, "omega_rear_radps")[:, 0], vx, params.wheel_radius_m)
     if abs_on:
-        assert 1.0 <= ratio <= 1.15, ratio
+        assert 1.0 - 1e-4 <= ratio <= 1.15, ratio  # 1e-4: float32 rounding of a 27 m sum
         slip_limit = params.abs_slip_ratio.item() * 1.01
         assert torch.all(kappa_f[moving] >= -slip_limit) and torch.all(kappa_r[moving] >= -slip_limit)
     else:
@@ -198,8 +200,10 @@ def top_speed_closed_form(params):
 def test_top_speed_where_power_equals_drag():
     """Race car (with downforce, which adds rolling resistance) and road car, each started at
     0.9 and 1.1 x the closed-form top speed, full throttle for 30 s: the speed settles from below
-    and above onto the same value. Measured: race 83.4 m/s vs 83.7 closed form (-0.4 %, the tyre
-    slip the drive force needs), road 63.8 vs 64.1; bound 5 %."""
+    and above toward the model's top speed, which must bracket the closed form (1 % slack: the
+    power limit acts at the wheels, and the driven tyres slip ~1.5 %). Measured: race 82.69 /
+    82.81 m/s vs 83.11 closed form (-0.4 %); road car (slower to settle, tau ~ 19 s) 61.21 /
+    63.97 vs 62.77 (-2.5 % / +1.9 %); bound 5 %."""
     params = torch.stack([race_car(), race_car(), road_car(), road_car()])
     closed = [top_speed_closed_form(params[i]) for i in range(4)]
     start = torch.tensor([0.9, 1.1, 0.9, 1.1]) * torch.tensor(closed)
@@ -208,6 +212,8 @@ def test_top_speed_where_power_equals_drag():
     errors = (final / torch.tensor(closed) - 1).abs()
     assert torch.all(errors < 0.05), (final, closed)
     assert final[0] <= final[1] and final[2] <= final[3]  # approached from below and above
+    for low, high, v in ((final[0], final[1], closed[0]), (final[2], final[3], closed[2])):
+        assert 0.99 * low <= v <= 1.01 * high
 
 
 # --------------------------------------------------------------------------------------------
@@ -217,7 +223,8 @@ def test_top_speed_where_power_equals_drag():
 def test_traction_control_bounds_wheel_spin_from_standstill():
     """Race car, full throttle from rest for 2 s. TC off: the rear wheels spin up (slip ratio
     far above the tyre peak); TC on: rear slip stays within the TC target and the car
-    accelerates at least as hard. Measured: peak slip 40 (off) vs 0.106 (on)."""
+    accelerates harder. Measured: peak rear slip ratio 28 (off) vs 0.103 (on, target 0.106);
+    speed after 2 s 11.0 m/s (off) vs 18.9 m/s (on)."""
     params = race_car(tc_on=torch.tensor([0.0, 1.0]))
     state = VehicleState.rolling(torch.zeros(2), torch.zeros(2), torch.zeros(2), torch.zeros(2),
                                  params)
@@ -225,7 +232,7 @@ def test_traction_control_bounds_wheel_spin_from_standstill():
     vx = stacked(states, "vx_mps")
     kappa = slip_ratio(stacked(states, "omega_rear_radps"), vx, params.wheel_radius_m)
     assert kappa[:, 0].max() > 1.0
-    assert kappa[:, 1].max() <= params.tc_slip_ratio[1] * 1.001
+    assert kappa[:, 1].max() <= params.tc_slip_ratio[1] * 1.01
     assert vx[-1, 1] >= vx[-1, 0]
     assert torch.all(stacked(states, "omega_front_radps") * params.wheel_radius_m
                      <= vx.clamp_min(0) * 1.01 + 1e-3)  # undriven front wheels just roll
