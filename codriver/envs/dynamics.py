@@ -304,9 +304,12 @@ def step_vehicle(state: VehicleState, steer_cmd, throttle, brake, params: Vehicl
         return (i + 1, *_substep(substate, steer_target, throttle, brake_torque, p, h))
 
     if torch.compiler.is_compiling():
-        # a loop in the graph: compiling it costs one substep, not ``substeps`` unrolled ones
+        # a loop in the graph: compiling it costs one substep, not ``substeps`` unrolled ones.
+        # while_loop refuses aliased inputs (e.g. two fields sharing one zeros tensor): clone.
+        p = ParamTensors(*(t.clone() for t in p))
         s = while_loop(lambda i, *_: i < substeps, body,
-                       (torch.zeros((), dtype=torch.int64, device=state.x_m.device), *s))[1:]
+                       (torch.zeros((), dtype=torch.int64, device=state.x_m.device),
+                        *(t.clone() for t in s)))[1:]
     else:
         for _ in range(substeps):
             s = _substep(s, steer_target, throttle, brake_torque, p, h)

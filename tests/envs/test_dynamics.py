@@ -363,12 +363,21 @@ def test_road_car_extremes_stay_finite():
 def test_compiled_step_matches_eager():
     """torch.compile(step_vehicle, fullgraph=True) works on the TensorClass state and params (the
     substep loop is a while_loop in the graph, so compiling costs one substep); eager and compiled
-    agree within 1e-5 over 3 steps of a random batch. Slow: compiling takes 10-20 s here."""
+    agree within 1e-5 of each field's scale (max |value| in the batch, at least 1) over 3 steps of
+    a random batch whose state fields partly share one tensor. Float32 rounding differs between
+    the two (fused kernels), and the stiff wheel dynamics amplify it: measured worst 1.5e-6 of
+    scale (vy, ay, wheel speeds), <= 6e-7 for positions and yaw.
+    Slow: compiling takes 10-20 s here."""
     params = race_car()
     g = torch.Generator().manual_seed(1)
     n = 64
-    state = VehicleState.rolling(torch.zeros(n), torch.zeros(n), torch.zeros(n),
-                                 torch.rand(n, generator=g) * 60.0, params)
+    speed = torch.rand(n, generator=g) * 60.0
+    zeros = torch.zeros(n)  # shared by several fields: aliased inputs must work too
+    state = VehicleState(x_m=torch.rand(n, generator=g), y_m=zeros, yaw_rad=zeros, vx_mps=speed,
+                         vy_mps=zeros, yaw_rate_radps=zeros, steer_rad=zeros,
+                         omega_front_radps=speed / params.wheel_radius_m,
+                         omega_rear_radps=speed / params.wheel_radius_m, ax_mps2=zeros,
+                         ay_mps2=zeros, batch_size=[n])
     compiled = torch.compile(step_vehicle, fullgraph=True)
     eager_state, compiled_state = state, state
     for _ in range(3):
@@ -377,5 +386,7 @@ def test_compiled_step_matches_eager():
         compiled_state = compiled(compiled_state, steer * 2 - 1, throttle, brake, params)
     for name in ("x_m", "y_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "steer_rad",
                  "omega_front_radps", "omega_rear_radps", "ax_mps2", "ay_mps2"):
-        torch.testing.assert_close(getattr(compiled_state, name), getattr(eager_state, name),
-                                   rtol=1e-5, atol=1e-5, msg=name)
+        eager, comp = getattr(eager_state, name), getattr(compiled_state, name)
+        scale = eager.abs().max().clamp_min(1.0)
+        error = ((comp - eager).abs().max() / scale).item()
+        assert error < 1e-5, (name, error)
