@@ -19,9 +19,11 @@ stiffness (clipped at 0 past the peak, where spin-up is physically unstable), an
 torque may move the wheel toward free rolling but never past it in one substep, so wheels lock
 and spin without oscillating at any speed. Body velocities use explicit Euler where h J <= 0.5
 (J: the tyre decay rate the body feels through its wheels) and a linearly implicit step on the
-stiffer remainder (``implicit_factor``), so any parameters and substep counts stay stable. Slip denominators are floored at ``V_EPS_MPS``, so
-nothing divides by ~0 at a standstill. Everything is branch-free (``torch.where``) elementwise
-arithmetic on [B] tensors and compiles with ``torch.compile(fullgraph=True)``.
+stiffer remainder (``implicit_factor``), so any parameters and substep counts stay stable. Slip
+denominators are floored at ``V_EPS_MPS``, so nothing divides by ~0 at a standstill. Everything
+is branch-free (``torch.where``) elementwise arithmetic on [B] tensors and compiles with
+``torch.compile(fullgraph=True)``; compiled, the substep loop is a ``while_loop`` in the graph, so
+compile time does not grow with ``substeps``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from __future__ import annotations
 import torch
 from torch._higher_order_ops.while_loop import while_loop
 
-from codriver.envs.vehicle import GRAVITY_MPS2, ParamTensors, VehicleParams, VehicleState, param_tensors
+from codriver.envs.vehicle import (GRAVITY_MPS2, ParamTensors, VehicleParams, VehicleState,
+                                   param_tensors)
 
 CONTROL_DT_S = 0.05
 """Control period, s (20 Hz, race paper Table A.3)."""
@@ -140,9 +143,10 @@ def axle_update(omega, v_long, v_lat, fz, drive_torque, brake_torque, tyre, acce
     drive_torque, brake_torque [B] N m (>= 0); tyre: the axle's Pacejka coefficients
     (long_b, long_c, long_e, lat_b, lat_c, lat_e); accel_long [B] m/s^2: the car's last
     longitudinal acceleration, with which ideal ABS and TC predict the axle's ground speed at the
-    end of the substep (so they hold their slip target at any substep length). Returns (omega_new, fx, fy, kx, ky): forces in
-    the wheel frame (N) and their stiffnesses -dFx/dv_long, -dFy/dv_lat (N s/m) as the body feels
-    them (with the wheel's implicit response), for the implicit body update.
+    end of the substep (so they hold their slip target at any substep length).
+    Returns (omega_new, fx, fy, kx, ky): forces in the wheel frame (N) and their stiffnesses
+    -dFx/dv_long, -dFy/dv_lat (N s/m) as the body feels them (through the wheel's implicit
+    response), for the implicit body update.
 
     Wheel: I d(omega)/dt = T_drive - T_brake - R Fx(omega). Linearly implicit Euler with the
     tangent stiffness k = max(dFx/d(omega R), 0): omega + h (T_drive - R Fx) / (I + h R^2 k); the
@@ -188,7 +192,8 @@ def axle_update(omega, v_long, v_lat, fz, drive_torque, brake_torque, tyre, acce
 
 def kinematic_velocities(vx_mps, steer_rad, wheelbase_m, cg_to_rear_m):
     """Body lateral velocity and yaw rate of the kinematic bicycle (no tyre slip), CG-referenced:
-    vy = vx b tan(delta) / L, r = vx tan(delta) / L (the rear axle turns on radius L / tan(delta))."""
+    vy = vx b tan(delta) / L, r = vx tan(delta) / L; the rear axle turns on radius L / tan(delta).
+    """
     yaw_rate = vx_mps * torch.tan(steer_rad) / wheelbase_m
     return yaw_rate * cg_to_rear_m, yaw_rate
 
@@ -259,7 +264,7 @@ def _substep(s: tuple, steer_target, throttle, brake_torque, p: ParamTensors, h:
     dvx = (fxf * cs + fxr - resist - w * fyf * sn) * inv_mass + w * vy * r
     dvy = (front_lat_body + fyr) * inv_mass - vx * r
     dr = (a * front_lat_body - b * fyr) * inv_yaw_inertia
-    # diagonal of the tyre-force Jacobian (secant stiffnesses), for the stiff part only
+    # diagonal of the tyre-force Jacobian as the body feels it, for the stiff part only
     sn2, cs2 = sn * sn, cs * cs
     front_lat_stiff = kyf * cs2 + kxf * sn2
     jxx = (kxf * cs2 + kxr + w * kyf * sn2) * inv_mass
@@ -300,13 +305,14 @@ def step_vehicle(state: VehicleState, steer_cmd, throttle, brake, params: Vehicl
          state.ay_mps2)
     h = dt_s / substeps
 
-    def body(i, *substate):
-        return (i + 1, *_substep(substate, steer_target, throttle, brake_torque, p, h))
-
     if torch.compiler.is_compiling():
         # a loop in the graph: compiling it costs one substep, not ``substeps`` unrolled ones.
         # while_loop refuses aliased inputs (e.g. two fields sharing one zeros tensor): clone.
         p = ParamTensors(*(t.clone() for t in p))
+
+        def body(i, *substate):
+            return (i + 1, *_substep(substate, steer_target, throttle, brake_torque, p, h))
+
         s = while_loop(lambda i, *_: i < substeps, body,
                        (torch.zeros((), dtype=torch.int64, device=state.x_m.device),
                         *(t.clone() for t in s)))[1:]
@@ -316,9 +322,9 @@ def step_vehicle(state: VehicleState, steer_cmd, throttle, brake, params: Vehicl
     x, y, yaw, vx, vy, r, steer, omega_f, omega_r, ax, ay = s
     yaw = torch.remainder(yaw + torch.pi, 2.0 * torch.pi) - torch.pi
     return VehicleState(x_m=x, y_m=y, yaw_rad=yaw, vx_mps=_flush(vx), vy_mps=_flush(vy),
-                        yaw_rate_radps=_flush(r), steer_rad=steer, omega_front_radps=_flush(omega_f),
-                        omega_rear_radps=_flush(omega_r), ax_mps2=_flush(ax), ay_mps2=_flush(ay),
-                        batch_size=state.batch_size)
+                        yaw_rate_radps=_flush(r), steer_rad=steer,
+                        omega_front_radps=_flush(omega_f), omega_rear_radps=_flush(omega_r),
+                        ax_mps2=_flush(ax), ay_mps2=_flush(ay), batch_size=state.batch_size)
 
 
 def _flush(value):

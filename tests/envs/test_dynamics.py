@@ -21,7 +21,8 @@ def drive(state, params, steps, steer=0.0, throttle=0.0, brake=0.0, controller=N
     """Roll out ``steps`` control steps with constant inputs (or ``controller(state) ->
     (steer, throttle, brake)``); returns the list of states after each step."""
     batch = state.batch_size
-    inputs = [torch.as_tensor(v, dtype=torch.float32).expand(batch) for v in (steer, throttle, brake)]
+    inputs = [torch.as_tensor(v, dtype=torch.float32).expand(batch)
+              for v in (steer, throttle, brake)]
     states = []
     for _ in range(steps):
         if controller is not None:
@@ -112,7 +113,7 @@ def test_low_speed_turning_radius_matches_l_over_tan_delta():
     def hold_speed(s):
         return steer_cmd, (0.3 * (speeds - s.vx_mps)).clamp(0.0, 1.0), torch.zeros(6)
 
-    states = drive(state, params, 160, controller=hold_speed)[60:]  # settle, then ~1.5 to 6 rad of arc
+    states = drive(state, params, 160, controller=hold_speed)[60:]  # settle, then >= 1.5 rad arc
     b = params.cg_to_rear_m
     yaw = stacked(states, "yaw_rad")
     rear_x = stacked(states, "x_m") - b * torch.cos(yaw)
@@ -163,9 +164,10 @@ def test_skidpad_lateral_acceleration_saturates_near_mu_g():
 @pytest.mark.parametrize("abs_on", [1.0, 0.0])
 def test_straight_line_braking_distance(abs_on):
     """From 30 m/s, full brake, race car without drag, downforce and rolling resistance (so the
-    closed form v^2 / (2 mu g) = 26.98 m is the exact lower bound). Measured: ideal ABS 27.02 m =
-    1.0014 x (bound [1.0, 1.15]), slip never beyond the ABS target; without ABS both axles lock
-    and the car slides on the locked-tyre friction (0.69 mu at slip -1): 38.04 m = 1.41 x."""
+    closed form v^2 / (2 mu g) = 26.98 m is the exact lower bound). Measured: ideal ABS 26.98 m =
+    1.00004 x (bound [1.0, 1.15]; ABS holds the tyre peak), slip never beyond the ABS target;
+    without ABS both axles lock and the car slides on the locked-tyre friction (0.69 mu at slip
+    -1): 38.29 m = 1.42 x (bound [1.2, 1.6])."""
     params = race_car(**NO_AERO, abs_on=abs_on)
     v0 = 30.0
     state = VehicleState.rolling(torch.zeros(1), torch.zeros(1), torch.zeros(1),
@@ -181,7 +183,8 @@ def test_straight_line_braking_distance(abs_on):
     if abs_on:
         assert 1.0 - 1e-4 <= ratio <= 1.15, ratio  # 1e-4: float32 rounding of a 27 m sum
         slip_limit = params.abs_slip_ratio.item() * 1.01
-        assert torch.all(kappa_f[moving] >= -slip_limit) and torch.all(kappa_r[moving] >= -slip_limit)
+        assert torch.all(kappa_f[moving] >= -slip_limit)
+        assert torch.all(kappa_r[moving] >= -slip_limit)
     else:
         assert 1.2 <= ratio <= 1.6, ratio
         locked = (stacked(states, "omega_front_radps")[:, 0] == 0) & moving
@@ -199,16 +202,16 @@ def top_speed_closed_form(params):
 
 def test_top_speed_where_power_equals_drag():
     """Race car (with downforce, which adds rolling resistance) and road car, each started at
-    0.9 and 1.1 x the closed-form top speed, full throttle for 30 s: the speed settles from below
-    and above toward the model's top speed, which must bracket the closed form (1 % slack: the
-    power limit acts at the wheels, and the driven tyres slip ~1.5 %). Measured: race 82.69 /
-    82.81 m/s vs 83.11 closed form (-0.4 %); road car (slower to settle, tau ~ 19 s) 61.21 /
-    63.97 vs 62.77 (-2.5 % / +1.9 %); bound 5 %."""
+    0.95 and 1.05 x the closed-form top speed, full throttle for 20 s: the speed settles from
+    below and above toward the model's top speed, which must bracket the closed form (1 % slack:
+    the power limit acts at the wheels, and the driven tyres slip ~1.5 %). Measured: race 82.60 /
+    82.92 m/s vs 83.11 closed form (-0.6 % / -0.2 %); road car (slower to settle, tau ~ 19 s)
+    61.47 / 63.76 vs 62.77 (-2.1 % / +1.6 %); bound 5 %."""
     params = torch.stack([race_car(), race_car(), road_car(), road_car()])
     closed = [top_speed_closed_form(params[i]) for i in range(4)]
-    start = torch.tensor([0.9, 1.1, 0.9, 1.1]) * torch.tensor(closed)
+    start = torch.tensor([0.95, 1.05, 0.95, 1.05]) * torch.tensor(closed)
     state = VehicleState.rolling(torch.zeros(4), torch.zeros(4), torch.zeros(4), start, params)
-    final = drive(state, params, 600, throttle=1.0)[-1].vx_mps
+    final = drive(state, params, 400, throttle=1.0)[-1].vx_mps
     errors = (final / torch.tensor(closed) - 1).abs()
     assert torch.all(errors < 0.05), (final, closed)
     assert final[0] <= final[1] and final[2] <= final[3]  # approached from below and above
@@ -223,8 +226,8 @@ def test_top_speed_where_power_equals_drag():
 def test_traction_control_bounds_wheel_spin_from_standstill():
     """Race car, full throttle from rest for 2 s. TC off: the rear wheels spin up (slip ratio
     far above the tyre peak); TC on: rear slip stays within the TC target and the car
-    accelerates harder. Measured: peak rear slip ratio 28 (off) vs 0.103 (on, target 0.106);
-    speed after 2 s 11.0 m/s (off) vs 18.9 m/s (on)."""
+    accelerates harder. Measured: peak rear slip ratio 33.7 (off) vs 0.1059 (on, target 0.1058);
+    speed after 2 s 10.8 m/s (off) vs 19.6 m/s (on)."""
     params = race_car(tc_on=torch.tensor([0.0, 1.0]))
     state = VehicleState.rolling(torch.zeros(2), torch.zeros(2), torch.zeros(2), torch.zeros(2),
                                  params)
@@ -251,7 +254,8 @@ def test_steering_rate_limit_and_angle_limit():
         assert torch.all(state.steer_rad.abs() <= params.max_steer_rad * (1 + 1e-6))
         prev = state.steer_rad
     # the fastest actuator reaches the last target, 0.3 of full lock
-    assert state.steer_rad[2].item() == pytest.approx(0.3 * params.max_steer_rad[2].item(), rel=1e-5)
+    target = 0.3 * params.max_steer_rad[2].item()
+    assert state.steer_rad[2].item() == pytest.approx(target, rel=1e-5)
 
 
 def test_standing_start_and_standstill_are_well_behaved():

@@ -84,7 +84,8 @@ def test_validation_names_the_parameter(name, value, rule):
 
 
 def test_validation_names_the_batch_index():
-    with pytest.raises(ValueError, match=r"friction_mu must be > 0, got -1.0 \(batch index \(2,\)\)"):
+    message = r"friction_mu must be > 0, got -1.0 \(batch index \(2,\)\)"
+    with pytest.raises(ValueError, match=message):
         road_car(friction_mu=torch.tensor([1.0, 0.9, -1.0]))
 
 
