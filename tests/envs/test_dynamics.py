@@ -185,6 +185,8 @@ def test_straight_line_braking_distance(abs_on):
         slip_limit = params.abs_slip_ratio.item() * 1.01
         assert torch.all(kappa_f[moving] >= -slip_limit)
         assert torch.all(kappa_r[moving] >= -slip_limit)
+        assert torch.all(stacked(states, "omega_front_radps")[:, 0][moving] > 0)  # never locked
+        assert torch.all(stacked(states, "omega_rear_radps")[:, 0][moving] > 0)
     else:
         assert 1.2 <= ratio <= 1.6, ratio
         locked = (stacked(states, "omega_front_radps")[:, 0] == 0) & moving
