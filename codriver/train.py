@@ -71,8 +71,8 @@ def run(cfg: DictConfig, run_dir: str | os.PathLike) -> dict[str, float]:
         trainer.resume_from(cfg.resume)
     logger = None
     if cfg.logger.get("_target_") is not None:
-        logger = instantiate(cfg.logger, log_dir=str(run_dir),
-                             resume_step=trainer.frames if cfg.resume is not None else None)
+        cfg.logger.log_dir = str(run_dir)
+        logger = instantiate(cfg.logger, resume_step=trainer.frames if cfg.resume is not None else None)
         logger.log_hparams(cfg)
     try:
         return trainer.run(logger)

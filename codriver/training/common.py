@@ -45,7 +45,7 @@ from torchrl.envs import EnvBase, ObservationNorm, RewardSum, TransformedEnv
 from codriver.config import resolve_device
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
-from codriver.training.demonstrations import expert_action_fn
+from codriver.training.demonstrations import ExpertActions
 from codriver.training.evaluation import episode_metrics, evaluate, first_episode_mask, summarize_metrics
 
 log = logging.getLogger("codriver.train")
@@ -136,7 +136,7 @@ class Trainer(abc.ABC):
         self.iteration = 0
         self.best_score = -math.inf
         self.last_eval: dict[str, float] = {}
-        self._metrics_since_log: list[dict[str, float]] = []
+        self._pending_state: dict[str, Any] | None = None
         self.obs_norm = self._fit_obs_norm() if cfg.obs_norm.enabled else None
         self.env = self.make_env(train=True)
         self.eval_env = self.make_env(train=False)
@@ -159,8 +159,8 @@ class Trainer(abc.ABC):
         """The human source of ``cfg.human`` around the env's autopilot, or None (``human=none``)."""
         if self.cfg.human is None or self.cfg.human.get("_target_") is None:
             return None
-        expert = expert_action_fn(self.env, "autopilot")
-        return instantiate(self.cfg.human)(expert=expert, action_spec=self.action_spec,
+        self.expert = ExpertActions(self.env, "autopilot")
+        return instantiate(self.cfg.human)(expert=self.expert, action_spec=self.action_spec,
                                            seed=derived_seed(self.cfg.seed, "human"))
 
     def _fit_obs_norm(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -208,16 +208,37 @@ class Trainer(abc.ABC):
             "obs_norm": self.obs_norm,
             "policy": self.eval_policy.state_dict(),
             "modules": self.modules_state(),
-            "human": None if self.human is None else self.human.state_dict(),
+            "human": None if self.human is None else {"source": self.human.state_dict(),
+                                                      "expert": self.expert.state_dict()},
             "env_slots": env_slot_state(self.env),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a checkpoint; the RNG and human states wait for ``_restore_policy_side``."""
         self.frames, self.iteration, self.best_score = state["frames"], state["iteration"], state["best_score"]
         self.load_modules_state(state["modules"])
-        if self.human is not None:
-            self.human.load_state_dict(state["human"])
         set_env_slot_state(self.env, state["env_slots"])
+        self._pending_state = state
+
+    def _restore_policy_side(self) -> None:
+        """After the collector's construction, which runs the policy once (drawing random numbers
+        and stepping the human source): restore the RNG and the human as checkpointed.
+
+        The uninterrupted run's first step after the checkpoint starts a new episode in every
+        slot and draws the human's per-episode randoms from its checkpointed generator; here
+        ``HumanGuidance`` sees no episode change (the construction call saw the same episodes),
+        so the episode start is made explicitly, with the generator rewound to the checkpointed
+        state so that the first step draws what the uninterrupted run draws.
+        """
+        state, self._pending_state = self._pending_state, None
+        if state is None:
+            return
+        if self.human is not None:
+            self.human.load_state_dict(state["human"]["source"])
+            self.expert.load_state_dict(state["human"]["expert"])
+            self.human.reset(torch.ones(self.env.batch_size, dtype=torch.bool, device=self.device))
+            if self.human.generator is not None:
+                self.human.generator.set_state(state["human"]["source"]["generator"])
         set_rng_state(state["rng"])
 
     @abc.abstractmethod
@@ -251,14 +272,13 @@ class Trainer(abc.ABC):
             raise ValueError(f"resume={run_dir}: obs_norm.enabled differs from the checkpointed run")
         if obs_norm is not None:
             self.obs_norm = tuple(t.to(self.device) for t in obs_norm)
-            self.env, self.eval_env = self.make_env(train=True), self.make_env(train=False)
-            self.rebind_env()
+            for env in (self.env, self.eval_env):
+                norm = env.transform[0]
+                norm.loc.copy_(self.obs_norm[0])
+                norm.scale.copy_(self.obs_norm[1])
         self.load_extra(path.parent / state["extra_dir"])
         self.load_state_dict(state)
         log.info("resumed from %s at %d frames (iteration %d)", path, self.frames, self.iteration)
-
-    def rebind_env(self) -> None:
-        """Called when ``self.env`` was rebuilt (resume with a restored normaliser)."""
 
     def batches(self) -> Iterator[TensorDictBase]:
         """Collected batches until ``total_frames``; the env restarts at checkpoint boundaries."""
@@ -268,6 +288,7 @@ class Trainer(abc.ABC):
         collector = self.collector_spec.make(self.collector_env(), self.policy, total_frames=remaining,
                                              device=self.device)
         self._collector = collector
+        self._restore_policy_side()
         try:
             yield from collector
         finally:

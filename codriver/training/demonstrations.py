@@ -26,14 +26,21 @@ def expert_policy(env, source: str):
     return AutopilotPolicy(getattr(env, "base_env", env))
 
 
-def expert_action_fn(env, source: str):
-    """The expert as ``expert(td) -> action [B, A]`` (a simulated human's expert); leaves ``td`` alone."""
-    policy = expert_policy(env, source)
+class ExpertActions:
+    """The expert as ``expert(td) -> action [B, A]`` (a simulated human's expert); leaves ``td``
+    alone. Its state (the autopilot's speed-band hysteresis) is checkpointed with the run."""
 
-    def expert(td: TensorDictBase) -> torch.Tensor:
-        return policy(TensorDict({}, batch_size=td.batch_size, device=td.device)).get(ACTION)
+    def __init__(self, env, source: str):
+        self.policy = expert_policy(env, source)
 
-    return expert
+    def __call__(self, td: TensorDictBase) -> torch.Tensor:
+        return self.policy(TensorDict({}, batch_size=td.batch_size, device=td.device)).get(ACTION)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {"throttle_on": self.policy.throttle_on.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
 
 
 def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:

@@ -22,6 +22,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import ExplorationType, exploration_type
 
 from codriver.collectors.factory import exploration_policy, replay_buffer
+from codriver.collectors.guidance import HumanGuidance
 from codriver.keys import ACTION
 from codriver.training.common import Trainer
 
@@ -69,8 +70,6 @@ class OffPolicyTrainer(Trainer):
         self.value_updates = 0
 
     def guided(self, policy):
-        from codriver.collectors.guidance import HumanGuidance
-
         return HumanGuidance(policy, self.human)
 
     @property

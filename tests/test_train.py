@@ -1,0 +1,147 @@
+"""Training runs: a seconds-long smoke run of every algorithm (run.mcap, checkpoints, the losses it
+logged), the console entry point, resume equivalence, and a parallel joblib sweep (slow)."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_module
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf, open_dict
+
+from codriver.config import register
+from codriver.logger.reader import read_attachments, read_metadata, read_scalars
+from codriver.train import run
+from codriver.training import common
+
+register()
+LOSS_TOPIC = {"ppo": "loss_objective", "td3": "loss_qvalue", "hug_td3": "loss_actor", "iarl_td3": "loss_actor",
+              "hirl_td3": "loss_qvalue", "bc": "loss_bc", "gail_ppo": "loss_discriminator"}
+
+
+def _compose(overrides: list[str]):
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        cfg = compose("train", overrides=["+experiment=smoke", "torch_threads=1", *overrides],
+                      return_hydra_config=True)
+    HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg
+
+
+def _small(algo: str) -> list[str]:
+    """Smoke sizes, smaller still: one eval episode, short demonstrations."""
+    extra = ["eval.episodes=1", "eval.max_steps=100"]
+    if algo in ("bc", "gail_ppo"):
+        extra.append("algo.demonstrations.frames=512")
+    return extra
+
+
+@pytest.mark.parametrize("algo", sorted(LOSS_TOPIC))
+def test_smoke_run_every_algo(algo, tmp_path):
+    cfg = _compose([f"algo={algo}", *_small(algo)])
+    metrics = run(cfg, tmp_path)
+    assert {"return", "length", "laps", "lap_completed"} <= set(metrics)
+    assert (tmp_path / "checkpoints" / "last.pt").is_file() and (tmp_path / "checkpoints" / "best.pt").is_file()
+    state = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)
+    expected_frames = cfg.total_frames if algo != "bc" else cfg.algo.epochs * 512
+    assert state["frames"] == expected_frames
+    scalars = read_scalars(tmp_path / "run.mcap")
+    loss = scalars[f"/train/{LOSS_TOPIC[algo]}"]
+    assert len(loss.values) >= 1 and torch.isfinite(torch.as_tensor(loss.values)).all()
+    evals = scalars["/eval/return"]
+    assert list(evals.steps)[0] == 0 and list(evals.steps)[-1] == expected_frames
+    config = OmegaConf.create(read_attachments(tmp_path / "run.mcap")["config.yaml"].decode())
+    assert config.algo.name == algo
+    assert read_metadata(tmp_path / "run.mcap")["run"]["git_revision"]
+
+
+def _final_state(path: Path) -> dict:
+    return torch.load(path / "checkpoints" / "last.pt", weights_only=False)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "td3", "hug_td3"])
+def test_resume_gives_the_uninterrupted_result(algo, tmp_path, monkeypatch):
+    """Run A goes straight to 2048 frames; a copy of its run dir taken at the 1024-frame checkpoint
+    (what a kill right after it leaves) is resumed to 2048: same parameters, bit for bit."""
+    cfg = _compose([f"algo={algo}", "logger=none", *_small(algo)])
+    run_a, killed = tmp_path / "a", tmp_path / "killed"
+    save = common.Trainer.save_checkpoint
+
+    def save_and_snapshot(self):
+        save(self)
+        if self.frames == 1024 and not killed.exists():
+            shutil.copytree(self.run_dir, killed)
+
+    monkeypatch.setattr(common.Trainer, "save_checkpoint", save_and_snapshot)
+    run(cfg, run_a)
+    monkeypatch.setattr(common.Trainer, "save_checkpoint", save)
+    assert _final_state(killed)["frames"] == 1024
+    (killed / ".hydra").mkdir()
+    OmegaConf.save(cfg, killed / ".hydra" / "config.yaml")
+    from codriver.train import resumed_config
+
+    with open_dict(cfg):
+        cfg.resume = str(killed)
+    run(resumed_config(cfg, [f"resume={killed}"]), killed)
+    a, b = _final_state(run_a), _final_state(killed)
+    assert a["frames"] == b["frames"] == 2048
+    for name, tensor in a["policy"].items():
+        assert torch.equal(tensor, b["policy"][name]), name
+    for (name, x), (_, y) in zip(sorted(a["modules"]["loss"].items()), sorted(b["modules"]["loss"].items())):
+        assert torch.equal(x, y), name
+
+
+def test_resume_refuses_other_overrides(tmp_path):
+    from codriver.train import resumed_config
+
+    (tmp_path / ".hydra").mkdir()
+    cfg = _compose([])
+    OmegaConf.save(cfg, tmp_path / ".hydra" / "config.yaml")
+    cfg.resume = str(tmp_path)
+    assert resumed_config(cfg, [f"resume={tmp_path}", "total_frames=99"]).total_frames == cfg.total_frames
+    with pytest.raises(ValueError, match="algo=td3"):
+        resumed_config(cfg, [f"resume={tmp_path}", "algo=td3"])
+    with pytest.raises(FileNotFoundError, match="config.yaml"):
+        resumed_config(OmegaConf.merge(cfg, {"resume": str(tmp_path / "nowhere")}), [])
+
+
+def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "codriver.train", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_module_entry_point_writes_the_run_dir(tmp_path):
+    out = tmp_path / "run"
+    proc = _cli(["+experiment=smoke", "torch_threads=1", "eval.episodes=1", "eval.max_steps=50",
+                 f"hydra.run.dir={out}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (out / "run.mcap").is_file() and (out / "checkpoints" / "last.pt").is_file()
+    assert (out / ".hydra" / "config.yaml").is_file()
+    assert "/eval/return" in read_scalars(out / "run.mcap")
+
+
+def test_cli_rejects_a_misspelt_key(tmp_path):
+    proc = _cli(["+experiment=smoke", "algo.epoch=3"], tmp_path)
+    assert proc.returncode != 0 and "algo.epoch" in proc.stderr
+
+
+@pytest.mark.slow
+def test_joblib_sweep_runs_in_parallel_into_named_dirs(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run(
+        ["codriver-train", "-m", "+experiment=smoke", "algo=ppo,td3", "seed=0", "eval.episodes=1",
+         "eval.max_steps=50", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"],
+        cwd=tmp_path, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    dirs = sorted(p.name for p in sweep.iterdir() if p.is_dir())
+    assert dirs == ["+experiment=smoke,algo=ppo,eval.episodes=1,eval.max_steps=50,seed=0",
+                    "+experiment=smoke,algo=td3,eval.episodes=1,eval.max_steps=50,seed=0"]
+    for name in dirs:
+        assert (sweep / name / "run.mcap").is_file()
