@@ -38,7 +38,7 @@ class ScenarioConfig:
     lidar_range_m: float = 100.0
     lidar_scale_m: float = 300.0
     """Lidar ranges are divided by this in the observation (race paper Table A.4: 300)."""
-    lidar_back_m: float = 16.0
+    lidar_back_m: float = 8.0
     """The lidar tests edge segments from this far behind the car's road index ..."""
     lidar_ahead_m: float = 0.0
     """... to this far ahead (0: lidar_range_m). Hits beyond the window are not seen."""

@@ -2,7 +2,8 @@
 
 Wiring only: specs, action checks, per-slot seeding and episode counters, masked resets, and
 packing the scenario's ``StepResult`` into TensorDicts. With ``compile_step=True`` the pure
-functions are wrapped by ``torch.compile`` (fullgraph); TorchRL's bookkeeping stays outside.
+functions (step, observe, reset rows) are wrapped by ``torch.compile`` (fullgraph); TorchRL's
+bookkeeping stays outside.
 
 Random numbers are counter-based (``rng.slot_uniform``): slot i of an env seeded s draws from
 stream s + i, episode by episode, so a batch of B envs runs exactly like B batch-1 envs seeded
@@ -19,6 +20,14 @@ from torchrl.envs import EnvBase
 from codriver.envs.rng import slot_streams
 from codriver.envs.scenarios import Scenario
 from codriver.keys import ACTION, DONE, EPISODE, INFO, OBSERVATION, REWARD, REWARD_TERMS, TERMINATED, TRUNCATED
+
+SENSOR_INDUCTOR_OPTIONS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000,
+                           "realize_acc_reads_threshold": 100}
+"""For the observation only: Inductor's default heuristics write the lidar's [B, rays, segments]
+intermediates (sign-normalised numerators, |denominator|) to memory because several expressions
+read them; recomputing them inside one fused loop made the compiled lidar about 5x faster
+(111 -> 21 ms at B=4096, 1 thread). On the whole step the same options made compiling the
+dynamics' unrolled substeps take minutes, hence the separate observation function."""
 
 
 class DrivingEnv(EnvBase):
@@ -60,10 +69,13 @@ class DrivingEnv(EnvBase):
              for key in (DONE, TERMINATED, TRUNCATED)}, shape=(n,), device=device)
         self._streams = slot_streams(seed, n, device)
         self._episode = torch.full((n,), -1, dtype=torch.int64, device=device)
-        self._step_fn, self._reset_fn = scenario.step, self._reset_rows
+        self._step_fn, self._observe_fn, self._reset_fn = scenario.step, scenario.observe, self._reset_rows
         if compile_step:
             self._step_fn = torch.compile(scenario.step, fullgraph=True, dynamic=False)
-            self._reset_fn = torch.compile(self._reset_rows, fullgraph=True, dynamic=True)
+            self._observe_fn = torch.compile(scenario.observe, fullgraph=True, dynamic=False,
+                                             options=SENSOR_INDUCTOR_OPTIONS)
+            self._reset_fn = torch.compile(self._reset_rows, fullgraph=True, dynamic=True,
+                                           options=SENSOR_INDUCTOR_OPTIONS)
         self._drive, self._task, obs, info = self._reset_rows(self._streams, self._episode)
         self._obs, self._info = obs, info
 
@@ -129,10 +141,10 @@ class DrivingEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self._checked_action(tensordict.get(ACTION))
         self._drive, self._task, res = self._step_fn(self._drive, self._task, action)
-        self._obs, self._info = res.observation, res.info
+        self._obs, self._info = self._observe_fn(self._drive, self._task), res.info
         terminated, truncated = res.terminated[:, None], res.truncated[:, None]
         return TensorDict({
-            OBSERVATION: res.observation, EPISODE: self._episode[:, None],
+            OBSERVATION: self._obs, EPISODE: self._episode[:, None],
             REWARD: res.reward[:, None],
             REWARD_TERMS: {name: value[:, None] for name, value in res.terms.items()},
             INFO: self._pack_info(res.info), DONE: terminated | truncated, TERMINATED: terminated,

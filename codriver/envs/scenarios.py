@@ -2,8 +2,8 @@
 request; thesis 002). Each builds initial states for resets and decides rewards, termination and
 the facts reported under ("next", "info", ...).
 
-A scenario's ``step(drive, task, action)`` and ``reset(stream, episode)`` are pure functions of
-batched state (``DriveState`` plus the scenario's own ``RaceState`` / ``TorState``) with the road
+A scenario's ``step(drive, task, action)``, ``observe(drive, task)`` and ``reset(stream, episode)``
+are pure functions of batched state (``DriveState`` plus the scenario's own ``RaceState`` / ``TorState``) with the road
 bank, the car and the config as constants, so ``DrivingEnv`` can ``torch.compile`` them whole.
 """
 
@@ -22,7 +22,8 @@ from codriver.envs.dynamics import step_vehicle
 from codriver.envs.frenet import arc_length_delta, frenet_project, point_at_s
 from codriver.envs.rng import slot_uniform
 from codriver.envs.roads import RoadBank
-from codriver.envs.sensors import (TOR_STATE_NAMES, VEHICLE_STATE_NAMES, gather_window, lidar_ranges,
+from codriver.envs.sensors import (TOR_STATE_NAMES, VEHICLE_STATE_NAMES, edge_segments, gather_window,
+                                   lidar_ranges,
                                    probe_offsets, ray_angles_rad, road_probes, tor_state_features,
                                    vehicle_state_features, window_vertices)
 from codriver.envs.vehicle import VehicleParams, VehicleState
@@ -74,7 +75,8 @@ class TorState:
 
 
 class StepResult(NamedTuple):
-    observation: torch.Tensor  # [B, F]
+    """What a step decides besides the new state (the observation is ``observe(drive, task)``)."""
+
     reward: torch.Tensor  # [B]
     terms: dict  # name -> [B] unweighted reward terms
     info: dict  # name -> [B] or [B, k]
@@ -187,9 +189,9 @@ class Scenario:
         bank, road, car = self.bank, state.road_idx, state.vehicle
         idx = window_vertices(state.vertex_idx - self.lidar_back, self.lidar_width,
                               bank.n_points[road], bank.closed[road])
-        edges = [gather_window(t, road, idx) for t in (bank.left_x_m, bank.left_y_m,
-                                                        bank.right_x_m, bank.right_y_m)]
-        return lidar_ranges(car.x_m, car.y_m, car.yaw_rad, *edges, self.ray_cos, self.ray_sin,
+        segments = edge_segments(bank.left_x_m, bank.left_y_m, bank.right_x_m, bank.right_y_m,
+                                 road[:, None] * bank.x_m.shape[1] + idx)
+        return lidar_ranges(car.x_m, car.y_m, car.yaw_rad, *segments, self.ray_cos, self.ray_sin,
                             self.cfg.lidar_range_m)
 
     def vehicle_state(self, state: DriveState) -> torch.Tensor:
@@ -296,8 +298,7 @@ class RaceScenario(Scenario):
         terminated = events["off_track"] | events["turning_back"] | events["moving_backwards"] \
             | events["low_progress"]
         truncated = (finished | (new.steps >= self.max_steps)) & ~terminated
-        return new, race, StepResult(self.observe(new, race), reward, terms, self.info(new, race),
-                                     terminated, truncated)
+        return new, race, StepResult(reward, terms, self.info(new, race), terminated, truncated)
 
 
 class TorScenario(Scenario):
@@ -428,8 +429,7 @@ class TorScenario(Scenario):
         new.episode_return = drive.episode_return + reward
         terminated = off_road
         truncated = (reached_end | time_limit) & ~terminated
-        return new, tor, StepResult(self.observe(new, tor), reward, terms,
-                                    self.info(new, tor, executed), terminated, truncated)
+        return new, tor, StepResult(reward, terms, self.info(new, tor, executed), terminated, truncated)
 
 
 SCENARIOS = {"race": RaceScenario, "tor": TorScenario}

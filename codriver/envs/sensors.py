@@ -44,10 +44,22 @@ def window_vertices(start: torch.Tensor, width: int, n_points: torch.Tensor,
                        torch.minimum(idx.clamp_min(0), n - 1))
 
 
+@torch.library.custom_op("codriver::take", mutates_args=())
+def take(table: torch.Tensor, flat_index: torch.Tensor) -> torch.Tensor:
+    """``torch.take`` as an opaque op: under ``torch.compile`` the gathered window is written out
+    once instead of being recomputed (index arithmetic and indirect loads) inside every consumer
+    loop, which made the fused lidar kernel about 10x slower (research/env_perf.md, section 3.4)."""
+    return torch.take(table, flat_index)
+
+
+@take.register_fake
+def _take_fake(table, flat_index):
+    return table.new_empty(flat_index.shape)
+
+
 def gather_window(table: torch.Tensor, road_idx: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
     """table[road_idx[b], vertices[b, w]] -> [B, W]. table: [R, P]; road_idx: [B]; vertices: [B, W]."""
-    flat = road_idx[:, None] * table.shape[1] + vertices
-    return table.reshape(-1)[flat]
+    return take(table, road_idx[:, None] * table.shape[1] + vertices)
 
 
 def ray_angles_rad(n_rays: int, fov_deg: float) -> torch.Tensor:
@@ -65,40 +77,61 @@ def ray_angles_rad(n_rays: int, fov_deg: float) -> torch.Tensor:
     return torch.linspace(-half, half, n_rays)
 
 
-def _edge_hits(px, py, dx, dy, ex_x, ex_y, range_m: float) -> torch.Tensor:
-    """Nearest hit of rays p + t d (t >= 0) with one polyline's segments, -> [B, R] distances
-    (``range_m`` where no segment is hit within range).
+@torch.library.custom_op("codriver::edge_segments", mutates_args=())
+def edge_segments(left_x: torch.Tensor, left_y: torch.Tensor, right_x: torch.Tensor,
+                  right_y: torch.Tensor, flat_index: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Segments of both road edges over a window of vertices, as contiguous [B, 2 (W - 1)] arrays:
+    start points (ax, ay) and vectors (ex, ey), left edge then right edge.
 
-    px, py: [B]; dx, dy: [B, R] unit ray directions; ex_x, ex_y: [B, S + 1] polyline vertices.
-    Ray and segment a + u e (u in [0, 1]) meet at t = (w x e) / (d x e), u = (w x d) / (d x e)
-    with w = a - p. The hit test runs division-free on sign-normalised numerators
-    (research/env_perf.md, section 3), one division per pair remains for the distance.
+    left_x ... right_y: [R, P] edge polylines; flat_index: [B, W] indices into them (``road * P +
+    vertex``). An opaque op, so under ``torch.compile`` the window is gathered once and written
+    out, not recomputed inside the lidar loop for every ray (a fused gather made it ~5x slower).
     """
-    ax, ay = ex_x[:, None, :-1], ex_y[:, None, :-1]
-    ex, ey = ex_x[:, None, 1:] - ax, ex_y[:, None, 1:] - ay
-    wx, wy = ax - px[:, None, None], ay - py[:, None, None]
-    rx, ry = dx[:, :, None], dy[:, :, None]
-    t_num = wx * ey - wy * ex
-    denom = rx * ey - ry * ex
+    def seg(table):
+        v = torch.take(table, flat_index)
+        return v[:, :-1], v[:, 1:] - v[:, :-1]
+
+    (lax, lex), (lay, ley), (rax, rex), (ray_, rey) = (seg(t) for t in (left_x, left_y, right_x, right_y))
+    return (torch.cat([lax, rax], 1), torch.cat([lay, ray_], 1), torch.cat([lex, rex], 1),
+            torch.cat([ley, rey], 1))
+
+
+@edge_segments.register_fake
+def _edge_segments_fake(left_x, left_y, right_x, right_y, flat_index):
+    shape = (flat_index.shape[0], 2 * (flat_index.shape[1] - 1))
+    return tuple(left_x.new_empty(shape) for _ in range(4))
+
+
+EAGER_CHUNK = 64
+"""Eager lidar runs this many cars at a time, so its [chunk, R, S] temporaries stay in cache
+(compiled code fuses them away instead)."""
+
+
+def lidar_ranges(x_m, y_m, yaw_rad, ax, ay, ex, ey, ray_cos, ray_sin, range_m: float) -> torch.Tensor:
+    """[B, R] distance in metres along each lidar ray to the nearest segment (capped at range_m).
+
+    x_m, y_m, yaw_rad: [B] car pose; ax, ay, ex, ey: [B, S] segment starts a and vectors e (see
+    ``edge_segments``); ray_cos, ray_sin: [R] cos / sin of the ray angles relative to the heading.
+    Ray p + t d (t >= 0) and segment a + u e (u in [0, 1]) meet at t = (w x e) / (d x e),
+    u = (w x d) / (d x e) with w = a - p. The hit test runs division-free on sign-normalised
+    numerators (research/env_perf.md, section 3); one division per pair remains for the distance.
+    """
+    if not torch.compiler.is_compiling() and x_m.shape[0] > EAGER_CHUNK:
+        parts = zip(*(t.split(EAGER_CHUNK) for t in (x_m, y_m, yaw_rad, ax, ay, ex, ey)))
+        return torch.cat([lidar_ranges(*p, ray_cos, ray_sin, range_m) for p in parts])
+    cy, sy = torch.cos(yaw_rad)[:, None], torch.sin(yaw_rad)[:, None]
+    rx = (cy * ray_cos - sy * ray_sin)[:, :, None]  # [B, R, 1]
+    ry = (sy * ray_cos + cy * ray_sin)[:, :, None]
+    wx, wy = (ax - x_m[:, None])[:, None, :], (ay - y_m[:, None])[:, None, :]  # [B, 1, S]
+    sx, sy_ = ex[:, None, :], ey[:, None, :]
+    t_num = wx * sy_ - wy * sx
+    denom = rx * sy_ - ry * sx
     u_num = wx * ry - wy * rx
     sign = torch.sign(denom)
     tn, un, ad = t_num * sign, u_num * sign, denom.abs()
     hit = (tn >= 0) & (un >= 0) & (un <= ad) & (tn < range_m * ad)
     return torch.where(hit, tn / ad, range_m).amin(-1)
-
-
-def lidar_ranges(x_m, y_m, yaw_rad, left_x, left_y, right_x, right_y, ray_cos, ray_sin,
-                 range_m: float) -> torch.Tensor:
-    """[B, R] distance in metres along each lidar ray to the nearest road edge (capped at range_m).
-
-    x_m, y_m, yaw_rad: [B] car pose; left_*/right_*: [B, W] edge vertices of the window (W - 1
-    segments per edge); ray_cos, ray_sin: [R] cos / sin of the ray angles relative to the heading.
-    """
-    cy, sy = torch.cos(yaw_rad)[:, None], torch.sin(yaw_rad)[:, None]
-    dx = cy * ray_cos - sy * ray_sin
-    dy = sy * ray_cos + cy * ray_sin
-    return torch.minimum(_edge_hits(x_m, y_m, dx, dy, left_x, left_y, range_m),
-                         _edge_hits(x_m, y_m, dx, dy, right_x, right_y, range_m))
 
 
 def probe_offsets(distances_m, angles_deg) -> tuple[torch.Tensor, torch.Tensor]:

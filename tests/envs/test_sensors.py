@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from codriver.envs.roads import RoadBank
-from codriver.envs.sensors import (gather_window, lidar_ranges, probe_offsets, ray_angles_rad,
+from codriver.envs.sensors import (edge_segments, gather_window, lidar_ranges, probe_offsets, ray_angles_rad,
                                    road_probes, tor_state_features, vehicle_state_features,
                                    window_vertices)
 
@@ -71,9 +71,9 @@ def test_windowed_lidar_matches_brute_force_raycast():
     idx = window_vertices(nearest - back, width, bank.n_points.expand(n_cars), bank.closed.expand(n_cars))
     road = torch.zeros(n_cars, dtype=torch.long)
     angles = ray_angles_rad(17, 180.0)
-    got = lidar_ranges(x, y, yaw, *(gather_window(t, road, idx) for t in (
-        bank.left_x_m, bank.left_y_m, bank.right_x_m, bank.right_y_m)),
-        torch.cos(angles), torch.sin(angles), range_m)
+    segments = edge_segments(bank.left_x_m, bank.left_y_m, bank.right_x_m, bank.right_y_m,
+                             road[:, None] * bank.x_m.shape[1] + idx)
+    got = lidar_ranges(x, y, yaw, *segments, torch.cos(angles), torch.sin(angles), range_m)
     edges = [(bank.left_x_m[0].double().numpy(), bank.left_y_m[0].double().numpy()),
              (bank.right_x_m[0].double().numpy(), bank.right_y_m[0].double().numpy())]
     want = np.stack([brute_force_ranges(float(x[i]), float(y[i]), float(yaw[i]), angles.double().numpy(),
@@ -86,9 +86,11 @@ def test_windowed_lidar_matches_brute_force_raycast():
 def test_lidar_straight_ahead_on_a_straight_corridor_hits_nothing_and_sideways_hits_the_edges():
     xs = torch.arange(0.0, 100.0, 2.0)[None]
     left_y, right_y = torch.full_like(xs, 3.0), torch.full_like(xs, -5.0)
+    segments = edge_segments(xs, left_y, xs, right_y, torch.arange(xs.shape[1])[None])
+    assert segments[0].shape == (1, 2 * (xs.shape[1] - 1))
     angles = torch.tensor([0.0, math.pi / 2, -math.pi / 2, math.pi / 4])
-    got = lidar_ranges(torch.tensor([10.0]), torch.tensor([0.0]), torch.tensor([0.0]), xs, left_y,
-                       xs, right_y, torch.cos(angles), torch.sin(angles), 60.0)
+    got = lidar_ranges(torch.tensor([10.0]), torch.tensor([0.0]), torch.tensor([0.0]), *segments,
+                       torch.cos(angles), torch.sin(angles), 60.0)
     np.testing.assert_allclose(got[0].numpy(), [60.0, 3.0, 5.0, 3.0 * math.sqrt(2)], rtol=1e-5)
 
 

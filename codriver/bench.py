@@ -1,0 +1,198 @@
+"""codriver-bench: throughput benchmarks.
+
+``codriver-bench env`` measures env-steps per second of the race scenario (17-ray lidar) at several
+batch sizes, eager and ``torch.compile``d, through the TorchRL step path that training uses
+(``step_and_maybe_reset`` with random actions, resets included), and the raw pure step function
+beside it; in the same run it measures the peer, highway-env ``racetrack-v0`` (continuous steering,
+20-cell lidar, one env; ``pip install codriver[bench]``), and prints the ratios. ``--json FILE``
+writes every figure (keys such as ``ratio_compiled_4096``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import torch
+
+RACETRACK_CONFIG = {"action": {"type": "ContinuousAction", "lateral": True, "longitudinal": False},
+                    "observation": {"type": "LidarObservation", "cells": 20, "maximum_range": 60}}
+"""highway-env racetrack-v0 as in research/snippets/baseline_envs_bench.py."""
+
+
+class LoadMeter:
+    """CPU cores used by other processes (plus steal) while the block ran (Linux /proc/stat)."""
+
+    def __enter__(self):
+        self._busy0, self._self0, self._t0 = _busy_s(), _self_s(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        wall = max(time.perf_counter() - self._t0, 1e-9)
+        own = _self_s() - self._self0
+        self.foreign_cores = max(0.0, (_busy_s() - self._busy0 - own) / wall) if _busy_s() else float("nan")
+        return False
+
+
+def _busy_s() -> float:
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except OSError:
+        return 0.0
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _self_s() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def timed(fn, seconds: float, min_iters: int = 3) -> tuple[int, float, float]:
+    """Call fn until ``seconds`` passed (at least ``min_iters`` times): (calls, elapsed s, foreign cores)."""
+    n = 0
+    with LoadMeter() as load:
+        t0 = time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            elapsed = time.perf_counter() - t0
+            if n >= min_iters and elapsed >= seconds:
+                break
+    return n, elapsed, round(load.foreign_cores, 2)
+
+
+def bench_peer(seconds: float, seed: int = 0) -> dict:
+    """Single-env steps/s of highway-env racetrack-v0 with random actions, resets included."""
+    import gymnasium
+    import highway_env  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("racetrack-v0", config=RACETRACK_CONFIG)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    box = {"resets": 0}
+
+    def step():
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+            box["resets"] += 1
+
+    for _ in range(5):
+        step()
+    n, elapsed, foreign = timed(step, seconds)
+    env.close()
+    return {"sps": round(n / elapsed, 1), "steps": n, "resets": box["resets"], "foreign_cores": foreign}
+
+
+def bench_driving(batch: int, compiled: bool, seconds: float, device: str, seed: int = 0) -> dict:
+    """env-steps/s of the race scenario at batch ``batch`` through step_and_maybe_reset, and of its
+    raw pure step function."""
+    from codriver.envs import make_env
+
+    t0 = time.perf_counter()
+    env = make_env("race", batch_size=batch, device=device, seed=seed, compile=compiled)
+    gen = torch.Generator(device="cpu").manual_seed(seed)
+    low, high = env.scenario.action_low.cpu(), env.scenario.action_high.cpu()
+    actions = [(low + (high - low) * torch.rand(batch, len(low), generator=gen)).to(device)
+               for _ in range(8)]
+    box = {"td": env.reset(), "k": 0, "dones": 0}
+    sync = torch.cuda.synchronize if str(device).startswith("cuda") else (lambda: None)
+
+    def env_step():
+        td = box["td"]
+        td["action"] = actions[box["k"] & 7]
+        box["k"] += 1
+        out, box["td"] = env.step_and_maybe_reset(td)
+        box["dones"] += out["next", "done"]
+
+    for _ in range(3):  # compiles the step and the (dynamic-shape) reset
+        env_step()
+    sync()
+    first_s = time.perf_counter() - t0
+    box["dones"] = 0
+    n, elapsed, foreign = timed(lambda: (env_step(), sync()), seconds)
+    resets = int(box["dones"].sum()) if torch.is_tensor(box["dones"]) else 0
+
+    state = {"drive": env.drive_state, "task": env.task_state}
+
+    def kernel_step():
+        state["drive"], state["task"], _ = env._step_fn(state["drive"], state["task"], actions[0])
+        env._observe_fn(state["drive"], state["task"])
+
+    kernel_step()
+    kn, kelapsed, _ = timed(lambda: (kernel_step(), sync()), seconds / 2)
+    return {"sps": round(batch * n / elapsed, 1), "ms_per_step": round(1e3 * elapsed / n, 3),
+            "kernel_sps": round(batch * kn / kelapsed, 1), "resets": resets,
+            "setup_and_compile_s": round(first_s, 1), "foreign_cores": foreign}
+
+
+def run_env_bench(args) -> dict:
+    torch.set_num_threads(args.threads)
+    batches = [int(b) for b in args.batch_sizes.split(",")]
+    modes = [m for m, off in (("eager", args.no_eager), ("compiled", args.no_compile)) if not off]
+    report = {"torch": torch.__version__, "python": platform.python_version(), "device": args.device,
+              "threads": args.threads, "nproc": os.cpu_count(), "seconds": args.seconds,
+              "scenario": "race, 17-ray lidar, grand_prix track, random actions"}
+    if not args.no_peer:
+        peer = bench_peer(args.peer_seconds)
+        report["peer_racetrack_v0"] = peer
+        report["peer_sps"] = peer["sps"]
+        print(f"peer highway-env racetrack-v0 (1 env): {peer['sps']:.1f} steps/s "
+              f"(foreign load {peer['foreign_cores']} cores)", flush=True)
+    for batch in batches:
+        for mode in modes:
+            r = bench_driving(batch, mode == "compiled", args.seconds, args.device)
+            report[f"{mode}_{batch}"] = r
+            report[f"sps_{mode}_{batch}"] = r["sps"]
+            if "peer_sps" in report:
+                report[f"ratio_{mode}_{batch}"] = round(r["sps"] / report["peer_sps"], 1)
+            print(f"B={batch:>7} {mode:>8}: {r['sps']:>12.0f} env-steps/s (raw step {r['kernel_sps']:.0f}; "
+                  f"{r['ms_per_step']} ms/step; setup+compile {r['setup_and_compile_s']} s; "
+                  f"foreign load {r['foreign_cores']} cores)", flush=True)
+    print_table(report, batches, modes)
+    return report
+
+
+def print_table(report: dict, batches, modes) -> None:
+    peer = report.get("peer_sps")
+    head = f"{'B':>8} | " + " | ".join(f"{m + ' env-steps/s':>22}" + (f" | {'x peer':>8}" if peer else "")
+                                       for m in modes)
+    print("\n" + head + "\n" + "-" * len(head))
+    for batch in batches:
+        cells = []
+        for m in modes:
+            cells.append(f"{report[f'sps_{m}_{batch}']:>22,.0f}")
+            if peer:
+                cells.append(f"{report[f'ratio_{m}_{batch}']:>8.1f}")
+        print(f"{batch:>8} | " + " | ".join(cells))
+    if peer:
+        print(f"peer: highway-env racetrack-v0, 1 env, {peer:,.1f} steps/s (same run)")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="codriver-bench", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    env = sub.add_parser("env", help="env-steps/s of the race scenario vs highway-env racetrack-v0")
+    env.add_argument("--device", default="cpu")
+    env.add_argument("--batch-sizes", default="1,64,1024,4096")
+    env.add_argument("--seconds", type=float, default=3.0, help="timed seconds per case")
+    env.add_argument("--peer-seconds", type=float, default=10.0)
+    env.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    env.add_argument("--json", default=None, help="also write every figure to this JSON file")
+    env.add_argument("--no-compile", action="store_true")
+    env.add_argument("--no-eager", action="store_true")
+    env.add_argument("--no-peer", action="store_true", help="skip highway-env")
+    args = parser.parse_args(argv)
+    report = run_env_bench(args)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=2)
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
