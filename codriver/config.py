@@ -397,17 +397,25 @@ class TrainSchema:
 
 @dataclass
 class EvaluateSchema:
-    """Top level of ``codriver/conf/evaluate.yaml`` (the ``codriver-eval`` application)."""
+    """Top level of ``codriver/conf/evaluate.yaml`` (``codriver-eval checkpoint=<run dir> ...``).
+
+    ``env=<scenario>`` (the env group) names the scenario, default the run's; it must be the one the
+    policy was trained on, and every other env field comes from the run's config,
+    ``track`` a built-in track or a track CSV (race), ``heldout`` the held-out road bank (else the
+    training bank) when no track is given; ``env_overrides`` reach any other scenario field.
+    """
 
     checkpoint: str = MISSING
     which: str = "best"  # best | last
-    env: Any = MISSING
+    env: Any = None
     track: Optional[str] = None
+    heldout: bool = True
+    env_overrides: Dict[str, Any] = field(default_factory=dict)
     episodes: int = 8
     max_steps: int = 6000
     seed: int = 12345
     device: str = "cpu"
-    scenes: int = 2
+    scenes: int = 4
     out: Optional[str] = None
 
 

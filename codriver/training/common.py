@@ -46,7 +46,7 @@ from codriver.config import resolve_device
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
 from codriver.training.demonstrations import ExpertActions
-from codriver.training.evaluation import episode_metrics, evaluate, first_episode_mask, summarize_metrics
+from codriver.training.evaluation import episode_metrics, evaluate, scene_arrays, summarize_metrics
 
 log = logging.getLogger("codriver.train")
 EPISODE_RETURN = "episode_reward"
@@ -366,25 +366,17 @@ class Trainer(abc.ABC):
     def evaluate_and_log(self) -> dict[str, float]:
         cfg = self.cfg.eval
         t0 = time.monotonic()
-        rollout = evaluate(self.eval_policy, self.eval_env, cfg.max_steps, seed=cfg.seed)
+        rollout, poses = evaluate(self.eval_policy, self.eval_env, cfg.max_steps, seed=cfg.seed)
         metrics = summarize_metrics(episode_metrics(rollout))
         metrics["wall_s"] = time.monotonic() - t0
         self.log_scalars("eval", metrics)
         if self.logger is not None and cfg.scenes > 0 and hasattr(self.logger, "log_eval_scene"):
-            self.write_scenes(rollout)
+            arrays = scene_arrays(self.eval_env, rollout, poses, cfg.scenes)
+            self.logger.log_eval_scene(self.frames, **arrays, file_metadata={"frames": self.frames})
         self.last_eval = {**metrics, "frames": self.frames}
         log.info("eval at %d frames: %s", self.frames,
                  ", ".join(f"{k}={v:.4g}" for k, v in metrics.items()))
         return metrics
-
-    def write_scenes(self, rollout: TensorDictBase) -> None:
-        """Foxglove scenes of the first ``eval.scenes`` evaluation episodes (if the env exposes poses)."""
-        scene = getattr(self.eval_env.base_env, "scene_arrays", None)
-        if scene is None:
-            return
-        n = min(self.cfg.eval.scenes, rollout.shape[0])
-        arrays = scene(rollout[:n], first_episode_mask(rollout[:n]))
-        self.logger.log_eval_scene(self.frames, **arrays)
 
     def save_checkpoint(self) -> None:
         """``last.pt`` always, ``best.pt`` when this evaluation beat the best, both atomic.

@@ -22,13 +22,33 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from codriver.keys import DONE, INFO, NEXT, REWARD, TERMINATED
 
 
-def evaluate(policy, env: EnvBase, max_steps: int, seed: int | None = None) -> TensorDictBase:
-    """Roll ``env`` out for ``max_steps`` with the deterministic ``policy``; returns ``[B, T]``."""
+def evaluate(policy, env: EnvBase, max_steps: int, seed: int | None = None) -> tuple[TensorDictBase, dict]:
+    """Roll ``env`` out for ``max_steps`` with the deterministic ``policy``.
+
+    Returns the rollout ``[B, T]`` and the cars' poses after every step (``x_m``, ``y_m``,
+    ``yaw_rad``, ``speed_mps``: [B, T]) with ``road_idx`` [B], read from the ``DrivingEnv``'s
+    state, for plots and Foxglove scenes.
+    """
     if seed is not None:
         env.set_seed(seed)
+    base = getattr(env, "base_env", env)
+    steps: list[torch.Tensor] = []
+
+    def record(_env, _td) -> None:
+        car = base.drive_state.vehicle
+        steps.append(torch.stack([car.x_m, car.y_m, car.yaw_rad, car.vx_mps], -1))
+
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        return env.rollout(max_steps, policy, break_when_any_done=False, break_when_all_done=True,
-                           auto_cast_to_device=True)
+        first = env.reset()
+        road_idx = base.drive_state.road_idx.clone()
+        rollout = env.rollout(max_steps, policy, break_when_any_done=False, break_when_all_done=True,
+                              auto_cast_to_device=True, callback=record, auto_reset=False, tensordict=first)
+    if len(steps) < rollout.shape[1]:  # rollout() skips the callback after its last step
+        record(env, None)
+    stacked = torch.stack(steps[: rollout.shape[1]], 1)  # [B, T, 4]
+    poses = {name: stacked[..., i] for i, name in enumerate(("x_m", "y_m", "yaw_rad", "speed_mps"))}
+    poses["road_idx"] = road_idx
+    return rollout, poses
 
 
 def first_episode_mask(rollout: TensorDictBase) -> torch.Tensor:
@@ -75,3 +95,31 @@ def summarize_metrics(metrics: dict[str, torch.Tensor]) -> dict[str, float]:
         finite = value[~torch.isnan(value)]
         out[name] = float(finite.mean()) if finite.numel() else math.nan
     return out
+
+
+def scene_arrays(env: EnvBase, rollout: TensorDictBase, poses: dict, episodes: int) -> dict:
+    """Keyword arguments of ``codriver.logger.scenes.write_scene_file`` for the first ``episodes``
+    evaluation episodes: every road of the bank (centre line, left and right edges), the cars'
+    paths, headings and speeds, the steps of each first episode, and its return / laps."""
+    base = getattr(env, "base_env", env)
+    bank = base.scenario.bank
+    n = min(episodes, rollout.shape[0])
+    roads = []
+    for r in range(bank.x_m.shape[0]):
+        p = int(bank.n_points[r])
+        lines = [(bank.x_m[r, :p], bank.y_m[r, :p]), (bank.left_x_m[r, :p], bank.left_y_m[r, :p]),
+                 (bank.right_x_m[r, :p], bank.right_y_m[r, :p])]
+        roads.append(torch.stack([torch.stack(xy, -1) for xy in lines]).cpu().numpy())
+    metrics = episode_metrics(rollout[:n])
+    meta = [{name: float(value[i]) for name, value in metrics.items()} for i in range(n)]
+    return {
+        "roads_xy": roads,
+        "trajectories_xy": torch.stack([poses["x_m"][:n], poses["y_m"][:n]], -1).cpu().numpy(),
+        "yaw_rad": poses["yaw_rad"][:n].cpu().numpy(),
+        "speed_mps": poses["speed_mps"][:n].cpu().numpy(),
+        "valid": first_episode_mask(rollout[:n]).cpu().numpy(),
+        "road_index": poses["road_idx"][:n].cpu().numpy(),
+        "closed_roads": bool(bank.closed.all()),
+        "dt_s": float(base.scenario.cfg.dt_s),
+        "episode_metadata": meta,
+    }

@@ -1,0 +1,103 @@
+"""codriver-eval: a trained smoke run evaluated on a track CSV (summary, table, plot, scenes),
+the scenario check, and the summarize / recover subcommands."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf, open_dict
+
+from codriver.config import register
+from codriver.evaluate import main
+from codriver.logger.reader import read_scalars, schema_names
+from codriver.train import run
+
+register()
+RADIUS_M = 60.0
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> Path:
+    """A smoke PPO run directory as codriver-train leaves it (config in .hydra/)."""
+    run_dir = tmp_path_factory.mktemp("run")
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        cfg = compose("train", overrides=["+experiment=smoke", "torch_threads=1", "total_frames=1024",
+                                          "eval.episodes=1", "eval.max_steps=50"], return_hydra_config=True)
+    HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    (run_dir / ".hydra").mkdir()
+    OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")
+    (run_dir / ".hydra" / "overrides.yaml").write_text("- +experiment=smoke\n- seed=0\n")
+    run(cfg, run_dir)
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def circle_csv(tmp_path_factory) -> Path:
+    """A closed circular track of radius RADIUS_M, 10 m wide, in the x_m,y_m,w_tr_right_m,w_tr_left_m format."""
+    path = tmp_path_factory.mktemp("tracks") / "circle.csv"
+    angle = np.linspace(0.0, 2 * np.pi, 200, endpoint=False)
+    rows = ["# x_m,y_m,w_tr_right_m,w_tr_left_m"]
+    rows += [f"{RADIUS_M * np.cos(a):.4f},{RADIUS_M * np.sin(a):.4f},5.0,5.0" for a in angle]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_evaluate_on_a_track_csv_writes_summary_table_plot_and_scenes(trained_run, circle_csv, tmp_path, capsys):
+    out = tmp_path / "eval"
+    main([f"checkpoint={trained_run}", "env=race", f"track={circle_csv}", "episodes=3", "max_steps=40",
+          "which=last", "scenes=2", f"out={out}"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 3 and summary["frames"] == 1024 and summary["track"] == str(circle_csv)
+    assert len(summary["per_episode"]["return"]) == 3
+    assert summary["per_episode"]["length"] == [40.0, 40.0, 40.0] or any(summary["per_episode"]["finished"])
+    assert math.isclose(summary["mean"]["track_length"], 2 * math.pi * RADIUS_M, rel_tol=0.01)
+    assert "| return |" in (out / "summary.md").read_text() and "| return |" in capsys.readouterr().out
+    assert (out / "episodes.png").stat().st_size > 10_000
+    schemas = schema_names(out / "episodes.mcap")
+    assert schemas["/eval/vehicles"][0] == "foxglove.SceneUpdate"
+
+
+def test_default_output_dir_is_inside_the_run(trained_run):
+    main([f"checkpoint={trained_run}", "episodes=1", "max_steps=20", "scenes=0"])
+    out = trained_run / "eval" / "heldout_best"
+    assert (out / "summary.json").is_file() and not (out / "episodes.mcap").exists()
+
+
+def test_wrong_scenario_is_refused_naming_both(trained_run, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([f"checkpoint={trained_run}", "env=tor", "episodes=1", f"out={tmp_path}"])
+    assert "env=tor: the policy was trained on env=race" in capsys.readouterr().err
+
+
+def test_missing_checkpoint_names_the_path(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([f"checkpoint={tmp_path}", f"out={tmp_path}"])
+    assert f"{tmp_path}/.hydra/config.yaml does not exist" in capsys.readouterr().err
+
+
+def test_summarize_subcommand_tables_a_multirun(trained_run, tmp_path):
+    multirun = tmp_path / "multirun"
+    for seed in (0, 1):
+        job = multirun / f"seed={seed}"
+        shutil.copytree(trained_run, job, ignore=shutil.ignore_patterns("checkpoints", "eval"))
+        (job / ".hydra" / "overrides.yaml").write_text(f"- +experiment=smoke\n- seed={seed}\n")
+    assert main(["summarize", str(multirun)]) == 0
+    table = json.loads((multirun / "summary.json").read_text())
+    assert [c["n_runs"] for c in table["configurations"]] == [2]
+
+
+def test_recover_subcommand_salvages_a_cut_file(trained_run, tmp_path, capsys):
+    whole = (trained_run / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) * 3 // 4])
+    assert main(["recover", str(cut), str(tmp_path / "fixed.mcap")]) == 0
+    assert "cut short" in capsys.readouterr().out
+    read_scalars(tmp_path / "fixed.mcap")  # a finished, readable file
