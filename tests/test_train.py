@@ -145,3 +145,24 @@ def test_joblib_sweep_runs_in_parallel_into_named_dirs(tmp_path):
                     "+experiment=smoke,algo=td3,eval.episodes=1,eval.max_steps=50,seed=0"]
     for name in dirs:
         assert (sweep / name / "run.mcap").is_file()
+
+
+def test_hirl_penalises_every_intervention_start_in_the_replay_buffer(tmp_path):
+    from codriver.keys import HUMAN_INTERVENE
+    from codriver.training import trainer_class
+
+    cfg = _compose(["algo=hirl_td3", "logger=none", *_small("hirl_td3")])
+    trainer = trainer_class(cfg.algo.family)(cfg, tmp_path)
+    batches = trainer.batches()
+    batch = next(batches)
+    reward_before = batch["next", "reward"].clone()
+    trainer.update(batch)
+    batches.close()
+    intervene, done = batch[HUMAN_INTERVENE], batch["next", "done"]
+    starts = intervene.clone()
+    starts[:, 1:] &= ~(intervene[:, :-1] & ~done[:, :-1])
+    assert starts.any()
+    term = batch["next", "reward_terms", "intervention_penalty"]
+    assert torch.equal(term, starts.float() * -10.0)
+    assert torch.equal(batch["next", "reward"], reward_before + term)
+    assert torch.equal(trainer.buffer[:]["next", "reward"], batch.reshape(-1)["next", "reward"])

@@ -24,6 +24,7 @@ from torchrl.envs import ExplorationType, exploration_type
 from codriver.collectors.factory import exploration_policy, replay_buffer
 from codriver.collectors.guidance import HumanGuidance
 from codriver.keys import ACTION
+from codriver.losses.hirl import InterventionStartPenalty
 from codriver.training.common import Trainer
 
 
@@ -68,6 +69,8 @@ class OffPolicyTrainer(Trainer):
         self._policy = self.warmup if self.human is None else self.guided(self.warmup)
         self.buffer = replay_buffer(algo.buffer_size, algo.batch_size, self.device)
         self.value_updates = 0
+        penalty = algo.get("intervention_penalty")
+        self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
 
     def guided(self, policy):
         return HumanGuidance(policy, self.human)
@@ -113,6 +116,8 @@ class OffPolicyTrainer(Trainer):
         algo = self.cfg.algo
         warm = self.warmup.active
         frames = batch.numel()
+        if self.penalty is not None:
+            self.penalty(batch)
         self.buffer.extend(batch.reshape(-1))
         self.noise.step(frames)
         metrics: dict[str, float] = {"sigma": float(self.noise.sigma), "buffer": float(len(self.buffer))}
@@ -139,6 +144,11 @@ class OffPolicyTrainer(Trainer):
             n = algo.updates_per_batch if key == "loss_qvalue" else max(actor_updates, 1)
             metrics[key] = float(value) / n
         return metrics
+
+    def _restart_env(self) -> None:
+        super()._restart_env()
+        if self.penalty is not None:  # the next batch starts new episodes: nothing carries over
+            self.penalty.reset()
 
     def _step(self, group: str, loss: torch.Tensor) -> None:
         opt = self.optim[group]
