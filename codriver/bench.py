@@ -15,6 +15,7 @@ import json
 import os
 import platform
 import time
+import warnings
 
 import torch
 
@@ -70,7 +71,9 @@ def bench_peer(seconds: float, seed: int = 0) -> dict:
     import gymnasium
     import highway_env  # noqa: F401  (registers the ids)
 
-    env = gymnasium.make("racetrack-v0", config=RACETRACK_CONFIG)
+    with warnings.catch_warnings():  # "racetrack-v0 is out of date": v0 is the measured peer
+        warnings.simplefilter("ignore", DeprecationWarning)
+        env = gymnasium.make("racetrack-v0", config=RACETRACK_CONFIG)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     box = {"resets": 0}

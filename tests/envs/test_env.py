@@ -167,3 +167,14 @@ def test_overrides_reach_the_config():
     assert float(env.scenario.params.mass_kg) == 1234.0
     bank = make_env("race", track=None, road_bank_size=3, heldout=True).scenario.bank
     assert bank.road_id.tolist() == [3, 4, 5]
+
+
+@pytest.mark.slow
+def test_compiled_env_matches_eager_through_resets():
+    """compile=True wraps step, observation and reset rows in torch.compile(fullgraph=True)."""
+    actions = fixed_actions(12, 8, 2)
+    eager = run(make_env("race", batch_size=8, **SHORT), actions)
+    compiled = run(make_env("race", batch_size=8, compile=True, **SHORT), actions)
+    assert compiled["next", "done"].sum() >= 8
+    torch.testing.assert_close(compiled["next", OBSERVATION], eager["next", OBSERVATION], rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(compiled["next", "reward"], eager["next", "reward"], rtol=1e-4, atol=1e-4)
