@@ -2,6 +2,7 @@
 logged), the console entry point, resume equivalence, and a parallel joblib sweep (slow)."""
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -166,3 +167,21 @@ def test_hirl_penalises_every_intervention_start_in_the_replay_buffer(tmp_path):
     assert torch.equal(term, starts.float() * -10.0)
     assert torch.equal(batch["next", "reward"], reward_before + term)
     assert torch.equal(trainer.buffer[:]["next", "reward"], batch.reshape(-1)["next", "reward"])
+
+
+@pytest.mark.slow
+def test_multi_sync_collector_steps_differently_seeded_workers(tmp_path):
+    from codriver.training import trainer_class
+
+    cfg = _compose(["collector=multi_sync", "collector.num_workers=2", "collector.num_envs=4",
+                    "logger=none", "eval.episodes=1"])
+    trainer = trainer_class(cfg.algo.family)(cfg, tmp_path)
+    batches = trainer.batches()
+    batch = next(batches)
+    batches.close()
+    assert batch.shape == (2, 4, 16)
+    road = batch["info", "road_id"]
+    start = batch["observation"][:, :, 0]
+    assert not torch.equal(start[0], start[1]) or not torch.equal(road[0], road[1])
+    metrics = trainer.update(batch)
+    assert math.isfinite(metrics["loss_objective"])

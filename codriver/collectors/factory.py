@@ -55,8 +55,9 @@ class CollectorSpec:
         return -(-max(frames, 0) // self.frames_per_batch) * self.frames_per_batch
 
     def make(self, env: EnvBase | Callable[[], EnvBase], policy: TensorDictModuleBase, *,
-             total_frames: int, init_random_frames: int = 0, device: str | torch.device = "cpu"):
-        """A ``Collector`` (``sync``) or ``MultiSyncCollector`` (``multi_sync``, ``env`` a constructor)."""
+             total_frames: int, init_random_frames: int = 0, device: str | torch.device = "cpu", seed: int = 0):
+        """A ``Collector`` (``sync``, the env keeps its own seed) or ``MultiSyncCollector``
+        (``multi_sync``: ``env`` a constructor; the workers' envs are re-seeded apart from ``seed``)."""
         common = dict(
             frames_per_batch=self.frames_per_batch,
             total_frames=self.round_frames(total_frames),
@@ -71,7 +72,9 @@ class CollectorSpec:
             return Collector(env, policy, compile_policy=self.compile_policy or None, **common)
         if isinstance(env, EnvBase):
             raise TypeError("collector.kind=multi_sync needs an env constructor (each worker builds its own env)")
-        return MultiSyncCollector([env] * self.num_workers, policy, cat_results="stack", **common)
+        collector = MultiSyncCollector([env] * self.num_workers, policy, cat_results="stack", **common)
+        collector.set_seed(seed)
+        return collector
 
 
 def flatten_batch(batch):

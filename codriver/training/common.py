@@ -286,7 +286,8 @@ class Trainer(abc.ABC):
         if remaining <= 0:
             return
         collector = self.collector_spec.make(self.collector_env(), self.policy, total_frames=remaining,
-                                             device=self.device)
+                                             device=self.device,
+                                             seed=derived_seed(self.cfg.seed, "workers", self.iteration))
         self._collector = collector
         self._restore_policy_side()
         try:
