@@ -1,0 +1,75 @@
+"""codriver-bench ppo: both sides get the same settings and networks; a tiny run through the
+codriver-bench dispatcher reports consistent figures."""
+
+import json
+
+import pytest
+from stable_baselines3 import PPO
+from torch import nn
+
+from codriver.bench import main as bench_main
+from codriver.bench_ppo import sb3_ppo_kwargs, train_config
+from codriver.envs import make_env
+from codriver.envs.sb3 import make_sb3_vec_env
+from codriver.networks import NetworkSpec
+from codriver.training.common import Trainer
+
+
+def _cfg(num_envs=8, steps=8, **kwargs):
+    kwargs = {"compile_env": False, "device": "cpu", "minibatch_size": None, "epochs": None,
+              "overrides": ["env.track=sprint"], **kwargs}
+    return train_config(num_envs, steps, 2 * num_envs * steps, **kwargs)
+
+
+def test_sb3_gets_the_algo_and_network_of_the_config():
+    cfg = _cfg(overrides=["network=lane_change", "algo.gamma=0.9", "algo.loss.clip_value=0.3"])
+    kw = sb3_ppo_kwargs(cfg)
+    assert kw["policy_kwargs"]["net_arch"] == {"pi": [500, 300, 100], "vf": [500, 300, 100]}
+    assert kw["policy_kwargs"]["activation_fn"] is nn.Tanh
+    assert (kw["n_steps"], kw["batch_size"], kw["n_epochs"]) == (8, 16, 4)
+    assert (kw["gamma"], kw["clip_range_vf"], kw["clip_range"]) == (0.9, 0.3, 0.2)
+    assert kw["learning_rate"](1.0) == pytest.approx(2.5e-4) and kw["learning_rate"](0.0) == pytest.approx(0.5e-4)
+
+
+def test_sb3_policy_has_as_many_parameters_as_codriver_actor_and_critic():
+    cfg = _cfg()
+    model = PPO("MlpPolicy", make_sb3_vec_env("race", 8, track="sprint"), device="cpu", **sb3_ppo_kwargs(cfg))
+    spec = NetworkSpec(shared=[], actor=list(cfg.network.actor), critic=list(cfg.network.critic))
+    actor, critic = spec.ppo_actor_critic(26, make_env("race", track="sprint").action_spec_unbatched)
+
+    def count(module):
+        return sum(p.numel() for p in module.parameters())
+
+    # 26 -> 256 -> 256 -> 2 (+ 2 log-std) and 26 -> 256 -> 256 -> 1
+    assert count(actor) + count(critic) == count(model.policy) == 2 * (26 * 256 + 256 * 256 + 512) + 3 * 257 + 2
+
+
+def test_minibatch_defaults_to_a_quarter_of_a_small_batch_and_must_divide_it():
+    assert _cfg(num_envs=8, steps=8).algo.minibatch_size == 16
+    assert _cfg(num_envs=256, steps=32).algo.minibatch_size == 4096
+    with pytest.raises(ValueError, match="must divide"):
+        _cfg(minibatch_size=24)
+
+
+def test_shared_trunk_is_refused_naming_the_key():
+    with pytest.raises(ValueError, match="network.shared"):
+        sb3_ppo_kwargs(_cfg(overrides=["network=race_paper"]))
+
+
+def test_tiny_run_reports_both_sides(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(Trainer, "evaluate_and_log", lambda self: calls.append("eval"))
+    out = tmp_path / "ppo.json"
+    bench_main(["ppo", "--num-envs", "4", "--steps", "8", "--iterations", "2", "--threads", "1", "--json", str(out),
+                "env.track=sprint"])
+    report = json.loads(out.read_text())
+    case = report["cases"]["4"]
+    assert case["frames_per_iteration"] == 32 and case["minibatch_size"] == 8
+    for side in ("codriver", "sb3"):
+        r = case[side]
+        assert len(r["collect_s"]) == len(r["update_s"]) == 2
+        seconds = sum(r["collect_s"]) + sum(r["update_s"])
+        assert r["fps"] == pytest.approx(64 / seconds, abs=0.051)  # rounded to 0.1
+        assert 0 < sum(r["torch_env_s"]) <= sum(r["env_s"]) < sum(r["collect_s"])
+    assert case["ratio"] == pytest.approx(case["codriver"]["fps"] / case["sb3"]["fps"], rel=0.01)
+    assert calls == [], "the benchmark times the loop without evaluations"
