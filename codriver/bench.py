@@ -189,7 +189,12 @@ def main(argv=None) -> None:
     env.add_argument("--no-compile", action="store_true")
     env.add_argument("--no-eager", action="store_true")
     env.add_argument("--no-peer", action="store_true", help="skip highway-env")
+    from codriver import bench_ppo  # imports LoadMeter from here
+    bench_ppo.add_arguments(sub.add_parser("ppo", help=bench_ppo.HELP))
     args = parser.parse_args(argv)
+    if args.command == "ppo":
+        bench_ppo.run(args)
+        return
     report = run_env_bench(args)
     if args.json:
         with open(args.json, "w") as f:
