@@ -101,3 +101,23 @@ def test_recover_subcommand_salvages_a_cut_file(trained_run, tmp_path, capsys):
     assert main(["recover", str(cut), str(tmp_path / "fixed.mcap")]) == 0
     assert "cut short" in capsys.readouterr().out
     read_scalars(tmp_path / "fixed.mcap")  # a finished, readable file
+
+
+def test_episode_metrics_keep_the_first_episode_and_expand_tor_codes():
+    import torch
+    from tensordict import TensorDict
+
+    from codriver.envs import OUTCOMES
+    from codriver.training.evaluation import episode_metrics
+
+    done = torch.tensor([[0, 0, 1, 0, 1], [0, 0, 0, 0, 0]], dtype=torch.bool)[..., None]
+    reward = torch.tensor([[1.0, 2.0, 3.0, 100.0, 100.0], [1.0, 1.0, 1.0, 1.0, 1.0]])[..., None]
+    outcome = torch.full((2, 5, 1), OUTCOMES.index("running"))
+    outcome[0, 2] = OUTCOMES.index("reached_end")
+    rollout = TensorDict({"next": {"done": done, "terminated": torch.zeros_like(done), "reward": reward,
+                                   "info": {"outcome": outcome, "laps": torch.zeros(2, 5, 1)}}}, [2, 5])
+    m = episode_metrics(rollout)
+    assert m["return"].tolist() == [6.0, 5.0] and m["length"].tolist() == [3.0, 5.0]
+    assert m["finished"].tolist() == [1.0, 0.0]
+    assert m["outcome_reached_end"].tolist() == [1.0, 0.0] and m["outcome_running"].tolist() == [0.0, 1.0]
+    assert m["lap_completed"].tolist() == [0.0, 0.0]

@@ -7,8 +7,9 @@ and keeps, for every slot, its *first* episode (the steps up to and including it
 
 - ``return``: sum of rewards; ``length``: steps; ``finished``: the episode ended (done) within
   ``max_steps``; ``terminated``: it ended by termination (off track, wrong way, collision...);
-- every scenario fact ``("next", "info", name)`` at the episode's last step (laps, lap time,
-  progress, TOR outcome, average speed, ...), so new facts of a scenario appear without code here;
+- every scenario fact ``("next", "info", name)`` [B, T, 1] at the episode's last step (laps, lap
+  time, progress, average speed, ...), so new facts of a scenario appear without code here; the
+  coded TOR facts ``outcome`` and ``reaction_method`` become one indicator per category;
 - race: ``lap_completed`` (laps >= 1) and ``lap_time_s`` (NaN where no lap was completed).
 """
 from __future__ import annotations
@@ -19,7 +20,12 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
+from codriver.envs import OUTCOMES, REACTION_METHODS
 from codriver.keys import DONE, INFO, NEXT, REWARD, TERMINATED
+
+CATEGORIES = {"outcome": OUTCOMES, "reaction_method": REACTION_METHODS}
+"""Integer-coded TOR facts, reported as one indicator per category (``outcome_reached_end`` is the
+positive-outcome rate once averaged)."""
 
 
 def evaluate(policy, env: EnvBase, max_steps: int, seed: int | None = None) -> tuple[TensorDictBase, dict]:
@@ -78,6 +84,10 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
                 continue
             label = name if isinstance(name, str) else "/".join(name)
             at_end = value.squeeze(-1).gather(-1, last[:, None]).squeeze(-1)
+            if label in CATEGORIES:
+                for code, category in enumerate(CATEGORIES[label]):
+                    metrics[f"{label}_{category}"] = (at_end == code).float()
+                continue
             metrics[label] = at_end.float()
     if "laps" in metrics:
         metrics["lap_completed"] = (metrics["laps"] >= 1).float()
