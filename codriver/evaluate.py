@@ -27,6 +27,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from codriver.checkpoint import load_checkpoint
 from codriver.config import register, resolve_device
 from codriver.logger.scenes import write_scene_file
 from codriver.training.common import wrap_env
@@ -42,11 +43,10 @@ def load_run(run_dir: str | Path, which: str) -> tuple[DictConfig, dict]:
     run_dir = Path(run_dir)
     if which not in ("best", "last"):
         raise ValueError(f"which={which!r}: choose best or last")
-    config, checkpoint = run_dir / ".hydra" / "config.yaml", run_dir / "checkpoints" / f"{which}.pt"
-    for path in (config, checkpoint):
-        if not path.is_file():
-            raise FileNotFoundError(f"checkpoint={run_dir}: {path} does not exist (not a codriver-train run dir?)")
-    return OmegaConf.load(config), torch.load(checkpoint, map_location="cpu", weights_only=False)
+    config = run_dir / ".hydra" / "config.yaml"
+    if not config.is_file():
+        raise FileNotFoundError(f"checkpoint={run_dir}: {config} does not exist (not a codriver-train run dir?)")
+    return OmegaConf.load(config), load_checkpoint(run_dir, which)
 
 
 def build_policy(run_cfg: DictConfig, state: dict, obs_dim: int, action_spec, device: torch.device):

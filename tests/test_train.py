@@ -15,6 +15,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf, open_dict
 
+from codriver.checkpoint import load_checkpoint
 from codriver.config import register
 from codriver.logger.reader import read_attachments, read_metadata, read_scalars
 from codriver.train import run
@@ -49,7 +50,7 @@ def test_smoke_run_every_algo(algo, tmp_path):
     metrics = run(cfg, tmp_path)
     assert {"return", "length", "laps", "lap_completed"} <= set(metrics)
     assert (tmp_path / "checkpoints" / "last.pt").is_file() and (tmp_path / "checkpoints" / "best.pt").is_file()
-    state = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)
+    state = load_checkpoint(tmp_path, "last")
     expected_frames = cfg.total_frames if algo != "bc" else cfg.algo.epochs * 512
     assert state["frames"] == expected_frames
     scalars = read_scalars(tmp_path / "run.mcap")
@@ -63,7 +64,7 @@ def test_smoke_run_every_algo(algo, tmp_path):
 
 
 def _final_state(path: Path) -> dict:
-    return torch.load(path / "checkpoints" / "last.pt", weights_only=False)
+    return load_checkpoint(path, "last")
 
 
 @pytest.mark.parametrize("algo", ["ppo", "td3", "hug_td3"])

@@ -30,7 +30,6 @@ import logging
 import math
 import os
 import random
-import shutil
 import time
 from pathlib import Path
 from typing import Any, Iterator
@@ -42,6 +41,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, ObservationNorm, RewardSum, TransformedEnv
 
+from codriver.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from codriver.config import resolve_device
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
@@ -63,30 +63,6 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
-
-
-def rng_state() -> dict[str, Any]:
-    """torch (CPU and CUDA), numpy and python RNG states."""
-    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-    if torch.cuda.is_available():
-        state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
-
-
-def set_rng_state(state: dict[str, Any]) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
-    if "cuda" in state and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
-
-
-def atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
 
 
 def env_slot_state(env: EnvBase) -> dict[str, torch.Tensor]:
@@ -248,10 +224,9 @@ class Trainer(abc.ABC):
     @abc.abstractmethod
     def load_modules_state(self, state: dict[str, Any]) -> None: ...
 
-    def save_extra(self, directory: Path) -> None:
-        """Large state kept beside the checkpoint file (the replay buffer)."""
-
-    def load_extra(self, directory: Path) -> None: ...
+    def checkpointed_buffer(self):
+        """The replay buffer saved beside ``last.pt`` (``codriver.checkpoint``), or None."""
+        return None
 
     # ------------------------------------------------------------------ the loop
     @property
@@ -263,10 +238,7 @@ class Trainer(abc.ABC):
         return self.run_dir / "checkpoints"
 
     def resume_from(self, run_dir: str | os.PathLike) -> None:
-        path = Path(run_dir) / "checkpoints" / "last.pt"
-        if not path.is_file():
-            raise FileNotFoundError(f"resume={run_dir}: no checkpoint at {path}")
-        state = torch.load(path, map_location=self.device, weights_only=False)
+        state = load_checkpoint(run_dir, "last", replay_buffer=self.checkpointed_buffer(), map_location=self.device)
         obs_norm = state["obs_norm"]
         if (obs_norm is None) != (self.obs_norm is None):
             raise ValueError(f"resume={run_dir}: obs_norm.enabled differs from the checkpointed run")
@@ -276,9 +248,8 @@ class Trainer(abc.ABC):
                 norm = env.transform[0]
                 norm.loc.copy_(self.obs_norm[0])
                 norm.scale.copy_(self.obs_norm[1])
-        self.load_extra(path.parent / state["extra_dir"])
         self.load_state_dict(state)
-        log.info("resumed from %s at %d frames (iteration %d)", path, self.frames, self.iteration)
+        log.info("resumed from %s at %d frames (iteration %d)", run_dir, self.frames, self.iteration)
 
     def batches(self) -> Iterator[TensorDictBase]:
         """Collected batches until ``total_frames``; the env restarts at checkpoint boundaries."""
@@ -380,27 +351,16 @@ class Trainer(abc.ABC):
         return metrics
 
     def save_checkpoint(self) -> None:
-        """``last.pt`` always, ``best.pt`` when this evaluation beat the best, both atomic.
-
-        Large state (the replay buffer) goes to ``checkpoints/extra_<frames>/`` first and
-        ``last.pt`` names it, so a kill at any moment leaves a consistent ``last.pt``; older
-        extra directories are removed once the new ``last.pt`` is in place.
-        """
+        """``last.pt`` (with the replay buffer, if any) always, ``best.pt`` when this evaluation beat
+        the best; both atomic (``codriver.checkpoint``)."""
         score = self.last_eval.get(self.cfg.checkpoint.best_metric.removeprefix("eval/"), math.nan)
         improved = self.last_eval.get("frames") == self.frames and math.isfinite(score) and score > self.best_score
         if improved:
             self.best_score = score
         state = self.state_dict()
-        extra = self.checkpoint_dir / f"extra_{self.frames:012d}"
-        extra.mkdir(parents=True, exist_ok=True)
-        self.save_extra(extra)
-        state["extra_dir"] = extra.name
-        atomic_save(state, self.checkpoint_dir / "last.pt")
-        for old in self.checkpoint_dir.glob("extra_*"):
-            if old.name != extra.name:
-                shutil.rmtree(old, ignore_errors=True)
+        save_checkpoint(self.run_dir, state, "last", replay_buffer=self.checkpointed_buffer())
         if improved:
-            atomic_save(state, self.checkpoint_dir / "best.pt")
+            save_checkpoint(self.run_dir, state, "best")
 
 
 class _EnvFactory:

@@ -12,7 +12,6 @@ box (human guidance, when there is one, still applies) and no update runs.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -98,13 +97,8 @@ class OffPolicyTrainer(Trainer):
         self.noise.load_state_dict(state["noise"])
         self.value_updates = state["value_updates"]
 
-    def save_extra(self, directory: Path) -> None:
-        if self.cfg.checkpoint.save_replay_buffer:
-            self.buffer.dumps(directory / "replay_buffer")
-
-    def load_extra(self, directory: Path) -> None:
-        if self.cfg.checkpoint.save_replay_buffer:
-            self.buffer.loads(directory / "replay_buffer")
+    def checkpointed_buffer(self):
+        return self.buffer if self.cfg.checkpoint.save_replay_buffer else None
 
     def batches(self):
         self.warmup.active = self.frames < self.cfg.algo.init_random_frames
