@@ -15,9 +15,13 @@ import torch
 
 RACE_TERMS = ("progress", "finish", "off_track", "turning_back", "moving_backwards",
               "low_progress", "action")
-RACE_WEIGHTS = {"progress": 1.0, "finish": 100.0, "off_track": -10.0, "turning_back": -10.0,
-                "moving_backwards": -10.0, "low_progress": -10.0, "action": -1.0}
-"""Race paper (004) Table A.2 values; "action" enters eq. (10) with a minus sign."""
+REFERENCE_SPEED_MPS = 20.0
+"""v_ref of race paper (004) eq. (7), Table A.2: the progress term in metres is divided by it."""
+RACE_WEIGHTS = {"progress": 1.0 / REFERENCE_SPEED_MPS, "finish": 100.0, "off_track": -10.0,
+                "turning_back": -10.0, "moving_backwards": -10.0, "low_progress": -10.0, "action": -1.0}
+"""Race paper (004) Table A.2 values; "action" enters eq. (10) with a minus sign. Progress is
+weighted 1 / v_ref as in eq. (7) (the constant -ts of eq. (7) is dropped, as eq. (8) does), so a
+-10 penalty weighs as much as 200 m of progress, as in the paper's Table A.2 scale."""
 TOR_TERMS = ("finish_speed", "on_road", "off_road")
 TOR_WEIGHTS = {"finish_speed": 1.0, "on_road": 0.01, "off_road": -1.0}
 
@@ -25,8 +29,8 @@ TOR_WEIGHTS = {"finish_speed": 1.0, "on_road": 0.01, "off_road": -1.0}
 def progress_reward(s_delta_m: torch.Tensor) -> torch.Tensor:
     """Race paper (004) eq. (8): r_diff = s_t - s_{t-1}, metres along the centre line this step.
 
-    Eq. (7) is this divided by the free reference speed v_ref minus the constant step time; scaling
-    it is the "progress" weight's job.
+    Eq. (7) is this divided by the free reference speed v_ref minus the constant step time; the
+    division is the "progress" weight (``RACE_WEIGHTS``: 1 / v_ref, Table A.2's v_ref = 20 m/s).
     """
     return s_delta_m
 
