@@ -82,6 +82,16 @@ def distance_over_time(distance_m: torch.Tensor, time_s: torch.Tensor,
     return torch.where(reached_end, distance_m / time_s.clamp_min(1e-6), 0.0)
 
 
+def on_road_progress(s_delta_m: torch.Tensor, policy_on_road: torch.Tensor) -> torch.Tensor:
+    """Thesis (002) section 4.7's "staying on the road", per metre: the progress along the road this
+    step (m, never negative) while the policy drives and the car is on the road, [B].
+
+    Paid per metre rather than per step, so that stopping on the road after the TOR earns nothing:
+    a per-step bonus made standing still until the time limit worth more than reaching the end.
+    """
+    return torch.where(policy_on_road, s_delta_m.clamp_min(0.0), 0.0)
+
+
 def weighted_sum(terms: dict[str, torch.Tensor], weights: dict[str, float]) -> torch.Tensor:
     """The reward: sum of weight * term over the named terms, [B] (eq. (10) for the race)."""
     total = torch.zeros_like(next(iter(terms.values())), dtype=torch.float32)

@@ -424,7 +424,8 @@ class TorScenario(Scenario):
 
         terms = {"finish_speed": rewards.distance_over_time(new.progress_m, new.time_s,
                                                             reached_end & ~off_road),
-                 "on_road": (~auto & ~off_road).float(), "off_road": off_road.float()}
+                 "on_road": rewards.on_road_progress(new.progress_m - drive.progress_m, ~auto & ~off_road),
+                 "off_road": off_road.float()}
         reward = rewards.weighted_sum(terms, self.weights)
         new.episode_return = drive.episode_return + reward
         terminated = off_road
