@@ -22,11 +22,11 @@ def _cfg(num_envs=8, steps=8, **kwargs):
 
 
 def test_sb3_gets_the_algo_and_network_of_the_config():
-    cfg = _cfg(overrides=["network=lane_change", "algo.gamma=0.9", "algo.loss.clip_value=0.3"])
+    cfg = _cfg(overrides=["network=lane_change", "algo.gamma=0.9", "algo.loss.clip_value=0.3", "algo.epochs=5"])
     kw = sb3_ppo_kwargs(cfg)
     assert kw["policy_kwargs"]["net_arch"] == {"pi": [500, 300, 100], "vf": [500, 300, 100]}
     assert kw["policy_kwargs"]["activation_fn"] is nn.Tanh
-    assert (kw["n_steps"], kw["batch_size"], kw["n_epochs"]) == (8, 16, 4)
+    assert (kw["n_steps"], kw["batch_size"], kw["n_epochs"]) == (8, 16, 5)
     assert (kw["gamma"], kw["clip_range_vf"], kw["clip_range"]) == (0.9, 0.3, 0.2)
     assert kw["learning_rate"](1.0) == pytest.approx(2.5e-4) and kw["learning_rate"](0.0) == pytest.approx(0.5e-4)
 
@@ -40,8 +40,11 @@ def test_sb3_policy_has_as_many_parameters_as_codriver_actor_and_critic():
     def count(module):
         return sum(p.numel() for p in module.parameters())
 
-    # 26 -> 256 -> 256 -> 2 (+ 2 log-std) and 26 -> 256 -> 256 -> 1
-    assert count(actor) + count(critic) == count(model.policy) == 2 * (26 * 256 + 256 * 256 + 512) + 3 * 257 + 2
+    # 26 -> h -> h -> 2 (+ 2 log-std) and 26 -> h -> h -> 1, h the default width
+    h = cfg.network.actor[0]
+    assert list(cfg.network.actor) == list(cfg.network.critic) == [h, h]
+    expected = 2 * (26 * h + h * h + 2 * h) + 3 * (h + 1) + 2
+    assert count(actor) + count(critic) == count(model.policy) == expected
 
 
 def test_minibatch_defaults_to_a_quarter_of_a_small_batch_and_must_divide_it():

@@ -18,14 +18,14 @@ defaults:
 seed: 0
 device: auto
 total_frames: 50_000_000
-max_wall_s: null
+max_wall_s: 900          # the default run is the 15-minute race experiment
 torch_threads: null
 resume: null
 
 eval:
-  every_frames: 2_000_000
-  episodes: 16
-  max_steps: 3000
+  every_frames: 1_000_000
+  episodes: 8
+  max_steps: 4000
   seed: 12345
   scenes: 2
 

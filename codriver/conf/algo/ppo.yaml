@@ -6,5 +6,5 @@ defaults:
   - /schema/algo@_here_: ppo_algo
   - _self_
 name: ppo
-epochs: 4
+epochs: 3
 minibatch_size: 4096

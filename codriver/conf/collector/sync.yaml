@@ -3,5 +3,5 @@ defaults:
   - /schema/collector@_here_: collector
   - _self_
 kind: sync
-num_envs: 512
-steps_per_env: 32
+num_envs: 256
+steps_per_env: 64

@@ -1,8 +1,10 @@
-# Default for the 15-minute race target on 2 CPU cores: two 256-wide tanh layers per network.
+# Default for the 15-minute race target on 2 CPU cores: two 128-wide tanh layers per network and
+# an initial action std of exp(-1) = 0.37 (std 1 made the steering too noisy to stay on track).
 defaults:
   - /schema/network@_here_: network
   - _self_
 shared: []
-actor: [256, 256]
-critic: [256, 256]
+actor: [128, 128]
+critic: [128, 128]
 activation: tanh
+log_std_init: -1.0
