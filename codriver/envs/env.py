@@ -123,7 +123,8 @@ class DrivingEnv(EnvBase):
         else:
             rows = torch.arange(n, device=self.device)
         episode = self._episode.index_put((rows,), self._episode[rows] + 1)
-        drive, task, obs, info = self._reset_fn(self._streams[rows], episode[rows])
+        with torch.no_grad():  # one compiled graph whatever the caller's grad mode (a guard of torch.compile)
+            drive, task, obs, info = self._reset_fn(self._streams[rows], episode[rows])
         # Out of place: tensors handed out earlier (rollouts keep them) must not change.
         self._episode = episode
         self._drive, self._task = self._drive.clone(), self._task.clone()
@@ -139,9 +140,10 @@ class DrivingEnv(EnvBase):
             TRUNCATED: zeros.clone()}, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = self._checked_action(tensordict.get(ACTION))
-        self._drive, self._task, res = self._step_fn(self._drive, self._task, action)
-        self._obs, self._info = self._observe_fn(self._drive, self._task), res.info
+        action = self._checked_action(tensordict.get(ACTION)).detach()
+        with torch.no_grad():  # the simulator is not differentiated; see _reset
+            self._drive, self._task, res = self._step_fn(self._drive, self._task, action)
+            self._obs, self._info = self._observe_fn(self._drive, self._task), res.info
         terminated, truncated = res.terminated[:, None], res.truncated[:, None]
         return TensorDict({
             OBSERVATION: self._obs, EPISODE: self._episode[:, None],
