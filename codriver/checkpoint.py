@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from codriver.atomic import atomic_write
+
 CHECKPOINT_DIR = "checkpoints"
 _REPLAY_KEY = "_replay_buffer_dir"
 
@@ -35,26 +37,9 @@ def checkpoint_path(run_dir: str | os.PathLike, name: str = "last") -> Path:
     return Path(run_dir) / CHECKPOINT_DIR / f"{name}.pt"
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _atomic_torch_save(obj: Any, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    with atomic_write(path) as f:
+        torch.save(obj, f)
 
 
 def save_checkpoint(run_dir: str | os.PathLike, state: Mapping[str, Any], name: str = "last", *,

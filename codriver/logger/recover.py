@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from codriver.atomic import atomic_write
 from codriver.logger.records import RecordStream, copy_records
 
 
@@ -48,19 +48,11 @@ def recover_mcap(src: str | os.PathLike, dst: str | os.PathLike) -> RecoverRepor
             raise ValueError(f"{src} is not an MCAP file (bad magic bytes)")
     records = RecordStream(src)
     dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as out:
-            writer = Writer(out, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="codriver-recover")
-            copied = copy_records(records, writer)
-            writer.finish()
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, dst)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(dst) as out:
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="codriver-recover")
+        copied = copy_records(records, writer)
+        writer.finish()
     return RecoverReport(**copied.counts, source_finished=records.finished, stopped_by=records.stopped_by)
 
 

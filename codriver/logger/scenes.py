@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from codriver.atomic import atomic_write
 from codriver.logger import foxglove_schemas as fg
 
 EGO_STATE_SCHEMA = json.dumps({
@@ -138,24 +138,16 @@ def write_scene_file(path: str | os.PathLike, roads_xy, trajectories_xy, yaw_rad
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            writer = Writer(f, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="codriver")
-            _write_episodes(writer, roads, road_index, xy, yaw, speed, alive, dt_s=dt_s, closed=closed_roads,
-                            car_size_m=car_size_m, episode_metadata=episode_metadata,
-                            t0_ns=time.time_ns() if start_time_ns is None else int(start_time_ns), gap_s=gap_s)
-            evaluation = {str(k): str(v) for k, v in (file_metadata or {}).items()}
-            writer.add_metadata("evaluation", {**evaluation, "episodes": str(n_episodes), "cars": str(n_cars),
-                                               "dt_s": repr(float(dt_s))})
-            writer.finish()
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as f:
+        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="codriver")
+        _write_episodes(writer, roads, road_index, xy, yaw, speed, alive, dt_s=dt_s, closed=closed_roads,
+                        car_size_m=car_size_m, episode_metadata=episode_metadata,
+                        t0_ns=time.time_ns() if start_time_ns is None else int(start_time_ns), gap_s=gap_s)
+        evaluation = {str(k): str(v) for k, v in (file_metadata or {}).items()}
+        writer.add_metadata("evaluation", {**evaluation, "episodes": str(n_episodes), "cars": str(n_cars),
+                                           "dt_s": repr(float(dt_s))})
+        writer.finish()
     return path
 
 
