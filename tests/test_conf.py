@@ -111,7 +111,11 @@ def test_experiment_presets_build(experiment, tmp_path):
         cfg.algo.minibatch_size = 32
     if "demonstrations" in cfg.algo:
         cfg.algo.demonstrations.frames = 64
-    _build(cfg, tmp_path)
+    trainer = _build(cfg, tmp_path)
+    with torch.no_grad():
+        action = trainer.eval_policy(trainer.env.reset()).get("action")
+    assert action.shape == (4, trainer.action_spec.shape[-1])
+    assert trainer.action_spec.is_in(action[0]) and torch.isfinite(action).all()
 
 
 def test_smoke_scales_every_algo():
