@@ -67,7 +67,7 @@ def evaluation_env(cfg: DictConfig, run_cfg: DictConfig, state: dict, device: to
         raise ValueError(f"env={scenario}: the policy was trained on env={run_cfg.env.scenario} (its observation "
                          f"and action layout); evaluate it there")
     overrides = {"batch_size": cfg.episodes, "seed": cfg.seed, "device": str(device), "heldout": cfg.heldout,
-                 **OmegaConf.to_container(cfg.env_overrides)}
+                 **OmegaConf.to_container(run_cfg.eval.env_overrides), **OmegaConf.to_container(cfg.env_overrides)}
     if cfg.track is not None:
         overrides["track"] = cfg.track
     base = instantiate(run_cfg.env, **overrides)

@@ -6,6 +6,7 @@
 defaults:
   - train_schema
   - env: race
+  - optional eval_env: ${env}   # per-scenario evaluation overrides (conf/eval_env/)
   - network: fast
   - collector: sync
   - logger: mcap
@@ -17,7 +18,7 @@ defaults:
 
 seed: 0
 device: auto
-total_frames: 50_000_000
+total_frames: 8_000_000   # about 13 minutes at 10 K frames/s; the learning rate decays over it
 max_wall_s: 900          # the default run is the 15-minute race experiment
 torch_threads: null
 resume: null

@@ -5,3 +5,8 @@ defaults:
   - /schema/env@_here_: race_env
   - _self_
 track: null
+# Training episodes start anywhere on the lap at 25 m/s, so every corner is met at speed from the
+# first batch (with standing starts at the line PPO learned full throttle long before braking);
+# evaluation starts standing at the start line (conf/eval_env/race.yaml).
+random_start: true
+start_speed_mps: 25.0
