@@ -160,14 +160,15 @@ class Trainer(abc.ABC):
         """Create the policy, losses, optimisers and buffers."""
 
     @property
-    @abc.abstractmethod
     def policy(self):
-        """The policy the collector runs (exploration and human guidance included)."""
+        """The policy the collector runs (exploration and human guidance included): ``build()``'s
+        ``self.actor`` unless a family adds exploration around it."""
+        return self.actor
 
     @property
-    @abc.abstractmethod
     def eval_policy(self):
-        """The policy evaluated deterministically (and saved for ``codriver-eval``)."""
+        """The policy evaluated deterministically (and saved for ``codriver-eval``): ``self.actor``."""
+        return self.actor
 
     @abc.abstractmethod
     def update(self, batch: TensorDictBase) -> dict[str, float]:

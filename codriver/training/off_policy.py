@@ -78,10 +78,6 @@ class OffPolicyTrainer(Trainer):
     def policy(self):
         return self._policy
 
-    @property
-    def eval_policy(self):
-        return self.actor
-
     def modules_state(self) -> dict[str, Any]:
         return {
             "loss": self.loss.state_dict(),

@@ -44,14 +44,6 @@ class OnPolicyTrainer(Trainer):
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
         self.minibatches = replay_buffer(fpb, algo.minibatch_size, self.device, without_replacement=True)
 
-    @property
-    def policy(self):
-        return self.actor
-
-    @property
-    def eval_policy(self):
-        return self.actor
-
     def modules_state(self) -> dict[str, Any]:
         return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict()}
 

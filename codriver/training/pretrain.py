@@ -41,14 +41,6 @@ class PretrainTrainer(Trainer):
     def total_frames(self) -> int:
         return self.cfg.algo.epochs * self.demos.numel()
 
-    @property
-    def policy(self):
-        return self.actor
-
-    @property
-    def eval_policy(self):
-        return self.actor
-
     def modules_state(self) -> dict[str, Any]:
         return {"loss": self.loss.state_dict(), "optim": self.optim["loss_bc"].state_dict()}
 
