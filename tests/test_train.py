@@ -68,13 +68,10 @@ def _final_state(path: Path) -> dict:
 
 
 STANDING_STARTS = ["env.random_start=false", "env.start_speed_mps=0.0"]
-KNOWN_RESUME_GAP = pytest.mark.xfail(strict=True, reason="off-policy resume is not bit-exact with random "
-                                     "rolling starts (the race default); not yet found why")
 
 
 @pytest.mark.parametrize("algo,starts", [("ppo", STANDING_STARTS), ("td3", STANDING_STARTS),
-                                         ("hug_td3", STANDING_STARTS), ("ppo", []),
-                                         pytest.param("td3", [], marks=KNOWN_RESUME_GAP)])
+                                         ("hug_td3", STANDING_STARTS), ("ppo", []), ("td3", [])])
 def test_resume_gives_the_uninterrupted_result(algo, starts, tmp_path, monkeypatch):
     """Run A goes straight to 2048 frames; a copy of its run dir taken at the 1024-frame checkpoint
     (what a kill right after it leaves) is resumed to 2048: same parameters, bit for bit."""

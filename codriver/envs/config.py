@@ -66,6 +66,13 @@ class RaceConfig(ScenarioConfig):
 
     track: Optional[str] = "grand_prix"
     """Built-in track name or path of a track CSV; None drives the procedural circuit bank."""
+    road_length_m: List[float] = field(default_factory=lambda: [2000.0, 6000.0])
+    circuit_min_radius_m: float = 8.0
+    """Tightest corner of a procedural circuit, m. The real circuits in ../shared/tracks have
+    hairpins of 7-21 m radius, straights of 440-1250 m and laps of 3.9-7 km; these defaults give
+    median 12 m, 650 m and 4.4 km."""
+    circuit_handle_fraction: List[float] = field(default_factory=lambda: [0.05, 0.45])
+    """Bezier handle length as a fraction of the chord, [min, max] (``roads.bezier_circuit``)."""
     laps: int = 1
     """Lap goal: the episode finishes (truncated, finish reward) after this many laps."""
     sectors: int = 3
@@ -144,6 +151,12 @@ def validate_config(cfg: ScenarioConfig) -> None:
         raise ValueError(f"lidar_rays must be >= 0, got {cfg.lidar_rays}")
     if cfg.start_speed_mps < 0:
         raise ValueError(f"start_speed_mps must be >= 0, got {cfg.start_speed_mps}")
+    if isinstance(cfg, RaceConfig) and not cfg.circuit_min_radius_m > 0:
+        raise ValueError(f"circuit_min_radius_m must be positive, got {cfg.circuit_min_radius_m}")
+    if isinstance(cfg, RaceConfig) and (len(cfg.circuit_handle_fraction) != 2
+                                        or not 0 < cfg.circuit_handle_fraction[0] <= cfg.circuit_handle_fraction[1] < 1):
+        raise ValueError("circuit_handle_fraction must be [min, max] with 0 < min <= max < 1, got "
+                         f"{cfg.circuit_handle_fraction}")
     if isinstance(cfg, RaceConfig) and (cfg.laps < 1 or cfg.sectors < 1):
         raise ValueError(f"laps and sectors must be >= 1, got laps={cfg.laps}, sectors={cfg.sectors}")
     if isinstance(cfg, TorConfig):

@@ -30,6 +30,17 @@ read them; recomputing them inside one fused loop made the compiled lidar about 
 dynamics' unrolled substeps take minutes, hence the separate observation function."""
 
 
+def _keep_guard(entry) -> bool:
+    """Drop Dynamo's guard on the size of tensordict's ``is_tensorclass`` cache: any new class
+    checked anywhere in the process grows it, and each growth recompiled the step (about 10 s)."""
+    return "_TENSORCLASS_MEMO" not in entry.name
+
+
+def _compile(fn, *, dynamic: bool, options: dict | None = None):
+    options = {**(options or {}), "guard_filter_fn": lambda entries: [_keep_guard(e) for e in entries]}
+    return torch.compile(fn, fullgraph=True, dynamic=dynamic, options=options)
+
+
 class DrivingEnv(EnvBase):
     """B cars of one scenario, stepped as tensors (``batch_size=[B]``, any device).
 
@@ -71,11 +82,9 @@ class DrivingEnv(EnvBase):
         self._episode = torch.full((n,), -1, dtype=torch.int64, device=device)
         self._step_fn, self._observe_fn, self._reset_fn = scenario.step, scenario.observe, self._reset_rows
         if compile_step:
-            self._step_fn = torch.compile(scenario.step, fullgraph=True, dynamic=False)
-            self._observe_fn = torch.compile(scenario.observe, fullgraph=True, dynamic=False,
-                                             options=SENSOR_INDUCTOR_OPTIONS)
-            self._reset_fn = torch.compile(self._reset_rows, fullgraph=True, dynamic=True,
-                                           options=SENSOR_INDUCTOR_OPTIONS)
+            self._step_fn = _compile(scenario.step, dynamic=False)
+            self._observe_fn = _compile(scenario.observe, dynamic=False, options=SENSOR_INDUCTOR_OPTIONS)
+            self._reset_fn = _compile(self._reset_rows, dynamic=True, options=SENSOR_INDUCTOR_OPTIONS)
         self._drive, self._task, obs, info = self._reset_rows(self._streams, self._episode)
         self._obs, self._info = obs, info
 
@@ -125,7 +134,9 @@ class DrivingEnv(EnvBase):
         episode = self._episode.index_put((rows,), self._episode[rows] + 1)
         with torch.no_grad():  # one compiled graph whatever the caller's grad mode (a guard of torch.compile)
             drive, task, obs, info = self._reset_fn(self._streams[rows], episode[rows])
-        # Out of place: tensors handed out earlier (rollouts keep them) must not change.
+        # Out of place: tensors handed out earlier (rollouts keep them) must not change. The other
+        # way round, the episode counter goes out as a copy: TorchRL's collector zeroes the
+        # tensors it holds (``Collector.reset``), which zeroed the counters and repeated draws.
         self._episode = episode
         self._drive, self._task = self._drive.clone(), self._task.clone()
         self._drive[rows], self._task[rows] = drive, task
@@ -133,7 +144,7 @@ class DrivingEnv(EnvBase):
         self._info = {k: v.index_put((rows,), info[k]) for k, v in self._info.items()}
         zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         return TensorDict({
-            OBSERVATION: self._obs, EPISODE: self._episode[:, None],
+            OBSERVATION: self._obs, EPISODE: self._episode[:, None].clone(),
             REWARD_TERMS: {name: torch.zeros(n, 1, device=self.device)
                            for name in self.scenario.default_weights},
             INFO: self._pack_info(self._info), DONE: zeros, TERMINATED: zeros.clone(),
@@ -146,7 +157,7 @@ class DrivingEnv(EnvBase):
             self._obs, self._info = self._observe_fn(self._drive, self._task), res.info
         terminated, truncated = res.terminated[:, None], res.truncated[:, None]
         return TensorDict({
-            OBSERVATION: self._obs, EPISODE: self._episode[:, None],
+            OBSERVATION: self._obs, EPISODE: self._episode[:, None].clone(),
             REWARD: res.reward[:, None],
             REWARD_TERMS: {name: value[:, None] for name, value in res.terms.items()},
             INFO: self._pack_info(res.info), DONE: terminated | truncated, TERMINATED: terminated,

@@ -232,13 +232,14 @@ def _uniform(rng: np.random.Generator, bounds, name: str) -> float:
 
 
 def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width_m=(10.0, 15.0),
-                   min_radius_m: float = 15.0, n_anchors=(8, 14), margin_m: float = 3.0,
-                   ds_m: float = DEFAULT_DS_M, max_tries: int = 100) -> Polyline:
+                   min_radius_m: float = 15.0, n_anchors=(8, 14), handle_fraction=(0.15, 0.45),
+                   margin_m: float = 3.0, ds_m: float = DEFAULT_DS_M, max_tries: int = 100) -> Polyline:
     """A closed circuit: a loop of cubic Bezier curves with aligned control points (thesis 3.3.2).
 
     Anchors are placed at jittered angles around a centre with random radii (a star-shaped loop of
     ``n_anchors`` corners), each anchor's tangent follows its neighbours' chord with a random twist,
-    and each handle is a random fraction of the adjacent chord. The loop is scaled to a length drawn
+    and each handle is a random fraction (drawn from ``handle_fraction``) of the adjacent chord:
+    short handles make sharp corners joined by long straights. The loop is scaled to a length drawn
     from ``length_m`` and resampled every ``ds_m``. A draw is rejected if a curve is tighter than
     ``min_radius_m`` or non-adjacent parts of the track come closer than its width plus
     ``margin_m``; after ``max_tries`` rejections a RuntimeError is raised. The total track width is
@@ -250,6 +251,9 @@ def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width
     lo_k, hi_k = (n_anchors, n_anchors) if np.isscalar(n_anchors) else n_anchors
     if lo_k < 3 or hi_k < lo_k:
         raise ValueError(f"n_anchors must be >= 3 (or a range of such), got {n_anchors}")
+    lo_h, hi_h = handle_fraction
+    if not 0.0 < lo_h <= hi_h < 1.0:
+        raise ValueError(f"handle_fraction must be (min, max) with 0 < min <= max < 1, got {handle_fraction}")
     reason = "no try"
     for _ in range(max_tries):
         k = int(rng.integers(lo_k, hi_k + 1))
@@ -261,8 +265,8 @@ def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width
         chord = np.roll(anchors, -1, axis=0) - np.roll(anchors, 1, axis=0)
         tangent = np.arctan2(chord[:, 1], chord[:, 0]) + rng.normal(0.0, 0.3, k)
         seg = np.linalg.norm(np.roll(anchors, -1, axis=0) - anchors, axis=1)
-        handle_out = rng.uniform(0.15, 0.45, k) * seg
-        handle_in = rng.uniform(0.15, 0.45, k) * np.roll(seg, 1)
+        handle_out = rng.uniform(lo_h, hi_h, k) * seg
+        handle_in = rng.uniform(lo_h, hi_h, k) * np.roll(seg, 1)
         curves = aligned_control_points(anchors, tangent, handle_in, handle_out, closed=True)
         coarse = sample_bezier_path(*curves, closed=True, spacing_m=1e-2)
         scale = target_m / _cumulative_length(coarse, closed=True)[-1]

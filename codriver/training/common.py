@@ -140,7 +140,7 @@ class Trainer(abc.ABC):
                                            seed=derived_seed(self.cfg.seed, "human"))
 
     def _fit_obs_norm(self) -> tuple[torch.Tensor, torch.Tensor]:
-        env = self.base_env(train=True)
+        env = self.base_env(train=True, compile=False)  # a few steps: not worth compiling
         env.set_seed(derived_seed(self.cfg.seed, "obs_norm"))
         return fit_observation_norm(env, self.cfg.obs_norm.init_steps, self.cfg.obs_norm.min_scale)
 

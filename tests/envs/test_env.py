@@ -117,6 +117,20 @@ def test_step_and_maybe_reset_keeps_the_terminal_observation():
     assert (td[OBSERVATION][:, 17:] == 0).sum() >= 2, "the reset rows start at rest"
 
 
+def test_episode_counters_survive_in_place_changes_to_handed_out_tensors():
+    """TorchRL's ``Collector.reset`` zeroes the tensors it holds in place; the env's counters must
+    not be among them (they were, and a restarted collector repeated every slot's first draws)."""
+    env = make_env("race", batch_size=2, **SHORT)
+    td = env.reset()
+    for a in fixed_actions(10, 2, 2):
+        td[ACTION] = a
+        step, td = env.step_and_maybe_reset(td)
+    assert td[EPISODE].squeeze(-1).tolist() == [1, 1]
+    step.zero_()
+    td.zero_()
+    assert env.reset()[EPISODE].squeeze(-1).tolist() == [2, 2]
+
+
 def test_non_finite_actions_raise_naming_the_slots():
     env = make_env("race", batch_size=4)
     td = env.reset()

@@ -5,6 +5,9 @@ defaults:
   - /schema/env@_here_: race_env
   - _self_
 track: null
+# The compiled step is about 2x faster per PPO iteration at 256 envs (codriver-bench ppo --compile);
+# it costs about 15 s of compilation per env (training and evaluation), so scale=smoke turns it off.
+compile: true
 # Training episodes start anywhere on the lap at 25 m/s, so every corner is met at speed from the
 # first batch (with standing starts at the line PPO learned full throttle long before braking);
 # evaluation starts standing at the start line (conf/eval_env/race.yaml).

@@ -2,3 +2,4 @@
 defaults:
   - /schema/env@_here_: tor_env
   - _self_
+compile: true   # as in env/race.yaml

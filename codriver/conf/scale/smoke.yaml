@@ -7,6 +7,7 @@ collector:
   steps_per_env: 16
 env:
   road_bank_size: 4
+  compile: false
 eval:
   every_frames: 1024
   episodes: 2
