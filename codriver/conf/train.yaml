@@ -18,7 +18,7 @@ defaults:
 
 seed: 0
 device: auto
-total_frames: 8_000_000   # about 13 minutes at 10 K frames/s; the learning rate decays over it
+total_frames: 20_000_000  # about 14 minutes at 24 K frames/s (2 CPU cores); the learning rate decays over it
 max_wall_s: 900          # the default run is the 15-minute race experiment
 torch_threads: null
 resume: null

@@ -69,10 +69,13 @@ class RaceConfig(ScenarioConfig):
     road_length_m: List[float] = field(default_factory=lambda: [2000.0, 6000.0])
     circuit_min_radius_m: float = 8.0
     """Tightest corner of a procedural circuit, m. The real circuits in ../shared/tracks have
-    hairpins of 7-21 m radius, straights of 440-1250 m and laps of 3.9-7 km; these defaults give
-    median 12 m, 650 m and 4.4 km."""
+    hairpins of 7-21 m radius, straights of 440-1250 m and laps of 3.9-7 km; with these defaults the
+    64 training circuits have medians of 10.7 m, 420 m (10 % over 810 m) and 4.2 km."""
     circuit_handle_fraction: List[float] = field(default_factory=lambda: [0.05, 0.45])
     """Bezier handle length as a fraction of the chord, [min, max] (``roads.bezier_circuit``)."""
+    circuit_anchors: List[int] = field(default_factory=lambda: [10, 18])
+    """Corners (Bezier anchors) per procedural circuit, [min, max]: with these, 3.2 corners under
+    20 m radius per circuit on average, as on the real circuits (3.1)."""
     laps: int = 1
     """Lap goal: the episode finishes (truncated, finish reward) after this many laps."""
     sectors: int = 3
@@ -81,6 +84,10 @@ class RaceConfig(ScenarioConfig):
     off_track_limit: float = 1.2
     backwards_speed_mps: float = 0.5
     low_progress_steps: int = 500
+    stall_speed_mps: float = 1.0
+    """Terminated ("stalled", weight -10) when progressing slower than this ...; 0 turns it off."""
+    stall_grace_steps: int = 100
+    """... after this many steps of the episode (5 s: a standing start gets going)."""
     action_penalty_scale: float = 15.0
     """p_sc of eq. (9) (Table A.2)."""
     action_penalty_bound: float = 1.2
@@ -151,6 +158,12 @@ def validate_config(cfg: ScenarioConfig) -> None:
         raise ValueError(f"lidar_rays must be >= 0, got {cfg.lidar_rays}")
     if cfg.start_speed_mps < 0:
         raise ValueError(f"start_speed_mps must be >= 0, got {cfg.start_speed_mps}")
+    if isinstance(cfg, RaceConfig) and (cfg.stall_speed_mps < 0 or cfg.stall_grace_steps < 0):
+        raise ValueError(f"stall_speed_mps and stall_grace_steps must be >= 0, got {cfg.stall_speed_mps}, "
+                         f"{cfg.stall_grace_steps}")
+    if isinstance(cfg, RaceConfig) and (len(cfg.circuit_anchors) != 2
+                                        or not 3 <= cfg.circuit_anchors[0] <= cfg.circuit_anchors[1]):
+        raise ValueError(f"circuit_anchors must be [min, max] with 3 <= min <= max, got {cfg.circuit_anchors}")
     if isinstance(cfg, RaceConfig) and not cfg.circuit_min_radius_m > 0:
         raise ValueError(f"circuit_min_radius_m must be positive, got {cfg.circuit_min_radius_m}")
     if isinstance(cfg, RaceConfig) and (len(cfg.circuit_handle_fraction) != 2

@@ -14,14 +14,15 @@ from __future__ import annotations
 import torch
 
 RACE_TERMS = ("progress", "finish", "off_track", "turning_back", "moving_backwards",
-              "low_progress", "action")
+              "low_progress", "stalled", "action")
 REFERENCE_SPEED_MPS = 20.0
 """v_ref of race paper (004) eq. (7), Table A.2: the progress term in metres is divided by it."""
 RACE_WEIGHTS = {"progress": 1.0 / REFERENCE_SPEED_MPS, "finish": 100.0, "off_track": -10.0,
-                "turning_back": -10.0, "moving_backwards": -10.0, "low_progress": -10.0, "action": -1.0}
+                "turning_back": -10.0, "moving_backwards": -10.0, "low_progress": -10.0, "stalled": -10.0, "action": -1.0}
 """Race paper (004) Table A.2 values; "action" enters eq. (10) with a minus sign. Progress is
 weighted 1 / v_ref as in eq. (7) (the constant -ts of eq. (7) is dropped, as eq. (8) does), so a
--10 penalty weighs as much as 200 m of progress, as in the paper's Table A.2 scale."""
+-10 penalty weighs as much as 200 m of progress, as in the paper's Table A.2 scale. "stalled" is
+codriver's, not the paper's (see ``race_events``)."""
 TOR_TERMS = ("finish_speed", "on_road", "off_road")
 TOR_WEIGHTS = {"finish_speed": 1.0, "on_road": 0.01, "off_road": -1.0}
 
@@ -57,7 +58,8 @@ def track_position(d_m: torch.Tensor, width_left_m: torch.Tensor,
 def race_events(track_pos: torch.Tensor, heading_error_rad: torch.Tensor,
                 progress_rate_mps: torch.Tensor, steps: torch.Tensor, episode_return: torch.Tensor,
                 *, off_track_limit: float, backwards_speed_mps: float,
-                low_progress_steps: int) -> dict[str, torch.Tensor]:
+                low_progress_steps: int, stall_speed_mps: float = 0.0,
+                stall_grace_steps: int = 0) -> dict[str, torch.Tensor]:
     """Race paper (004) Table A.2 termination events, bool [B] each:
 
     - off_track: |track position| > ``off_track_limit`` (1.2),
@@ -66,12 +68,18 @@ def race_events(track_pos: torch.Tensor, heading_error_rad: torch.Tensor,
       ``backwards_speed_mps`` (the table's "speed < 0", with a tolerance for a car at rest),
     - low_progress: more than ``low_progress_steps`` steps (500) and a negative episode reward.
     (The table's "damage" has no counterpart: the race scenario has no collisions.)
+
+    Not in the table: stalled, progressing slower than ``stall_speed_mps`` after more than
+    ``stall_grace_steps`` steps (off when ``stall_speed_mps`` is 0). A car that brakes to a stop with a positive return is caught by
+    none of the table's events and sits until the time limit (6000 useless steps of a training
+    slot, and a deterministic policy that never drives on).
     """
     return {
         "off_track": track_pos.abs() > off_track_limit,
         "turning_back": torch.cos(heading_error_rad) < 0,
         "moving_backwards": progress_rate_mps < -backwards_speed_mps,
         "low_progress": (steps > low_progress_steps) & (episode_return < 0),
+        "stalled": (steps > stall_grace_steps) & (progress_rate_mps < stall_speed_mps) & (stall_speed_mps > 0),
     }
 
 

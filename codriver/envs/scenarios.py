@@ -287,7 +287,8 @@ class RaceScenario(Scenario):
         events = rewards.race_events(
             self.track_position(new), new.heading_error_rad, ds / dt, new.steps,
             drive.episode_return, off_track_limit=cfg.off_track_limit,
-            backwards_speed_mps=cfg.backwards_speed_mps, low_progress_steps=cfg.low_progress_steps)
+            backwards_speed_mps=cfg.backwards_speed_mps, low_progress_steps=cfg.low_progress_steps,
+            stall_speed_mps=cfg.stall_speed_mps, stall_grace_steps=cfg.stall_grace_steps)
         finished = race.laps >= cfg.laps
         terms = {"progress": rewards.progress_reward(ds), "finish": finished.float(),
                  **{k: v.float() for k, v in events.items()},
@@ -296,7 +297,7 @@ class RaceScenario(Scenario):
         reward = rewards.weighted_sum(terms, self.weights)
         new.episode_return = drive.episode_return + reward
         terminated = events["off_track"] | events["turning_back"] | events["moving_backwards"] \
-            | events["low_progress"]
+            | events["low_progress"] | events["stalled"]
         truncated = (finished | (new.steps >= self.max_steps)) & ~terminated
         return new, race, StepResult(reward, terms, self.info(new, race), terminated, truncated)
 

@@ -43,6 +43,9 @@ class OnPolicyTrainer(Trainer):
                                            lmbda=algo.gae_lambda)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
         self.minibatches = replay_buffer(fpb, algo.minibatch_size, self.device, without_replacement=True)
+        keys = self.loss.tensor_keys  # what PPOLoss reads; the rest of a batch is not copied into minibatches
+        self.minibatch_keys = sorted({*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.sample_log_prob,
+                                      keys.advantage, keys.value_target, keys.value}, key=str)
 
     def modules_state(self) -> dict[str, Any]:
         return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict()}
@@ -69,7 +72,7 @@ class OnPolicyTrainer(Trainer):
         with torch.no_grad():
             self.loss.value_estimator(batch)
         self.minibatches.empty()
-        self.minibatches.extend(batch.reshape(-1))
+        self.minibatches.extend(batch.reshape(-1).select(*self.minibatch_keys))
         sums: dict[str, torch.Tensor] = {}
         count = 0
         for _ in range(algo.epochs):

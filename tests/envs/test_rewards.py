@@ -43,6 +43,16 @@ def test_race_events_follow_table_a2():
     assert events["turning_back"].tolist() == [False, False, True, False, False]
     assert events["moving_backwards"].tolist() == [False, False, False, True, False]
     assert events["low_progress"].tolist() == [False, False, False, False, True]
+    assert not any(events["stalled"].tolist()), "off by default"
+
+
+def test_stalled_after_the_grace_steps_only():
+    events = race_events(track_pos=torch.zeros(4), heading_error_rad=torch.zeros(4),
+                         progress_rate_mps=torch.tensor([0.5, 0.5, 1.5, 0.0]),
+                         steps=torch.tensor([100, 101, 101, 300]), episode_return=torch.ones(4),
+                         off_track_limit=1.2, backwards_speed_mps=0.5, low_progress_steps=500,
+                         stall_speed_mps=1.0, stall_grace_steps=100)
+    assert events["stalled"].tolist() == [False, True, False, True]
 
 
 def test_distance_over_time_only_at_the_end():

@@ -93,6 +93,17 @@ def test_time_limit_truncates_without_terminating():
     assert td["next", "truncated"][:, -1].all() and not td["next", "terminated"].any()
 
 
+def test_a_car_braked_to_a_stop_terminates_as_stalled_after_the_grace_steps():
+    env = make_env("race", batch_size=2, start_speed_mps=10.0, stall_grace_steps=100)
+    brake = Scripted(lambda t: torch.tensor([[0.0, -1.0]]).expand(2, 2))
+    td = env.rollout(200, brake, break_when_any_done=True)
+    nxt = td["next"]
+    assert td.shape[1] == 101, "10 m/s brakes to rest within 100 steps; step 101 is past the grace"
+    assert nxt["terminated"][:, -1].all() and not nxt["terminated"][:, :-1].any()
+    assert nxt["reward_terms", "stalled"][:, -1].eq(1).all()
+    assert nxt["reward"][:, -1].lt(-9.0).all()
+
+
 def tor_env(**overrides):
     """Short open roads (150-200 m), so episodes take a few hundred steps."""
     return make_env("tor", batch_size=1, road_bank_size=8, seed=2, road_length_m=[150.0, 200.0],
