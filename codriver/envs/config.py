@@ -138,6 +138,13 @@ def build_config(scenario: str, **overrides) -> ScenarioConfig:
     return cfg
 
 
+def _check_min_max(cfg: ScenarioConfig, name: str, rule: str, holds) -> None:
+    """``cfg.<name>`` must be a ``[min, max]`` pair with min <= max and ``holds(min, max)`` (``rule``)."""
+    pair = list(getattr(cfg, name))
+    if len(pair) != 2 or not (pair[0] <= pair[1] and holds(*pair)):
+        raise ValueError(f"{name} must be [min, max] with min <= max and {rule}, got {pair}")
+
+
 def validate_config(cfg: ScenarioConfig) -> None:
     """Raise ValueError naming the field of an out-of-range value."""
     if cfg.action_layout not in ACTION_LAYOUTS:
@@ -145,33 +152,24 @@ def validate_config(cfg: ScenarioConfig) -> None:
                          f"got {cfg.action_layout!r}")
     positive = ["dt_s", "lidar_range_m", "lidar_scale_m", "max_time_s"]
     if isinstance(cfg, RaceConfig):
-        positive += ["action_penalty_scale"]
+        positive += ["action_penalty_scale", "circuit_min_radius_m"]
     for name in positive:
         if not getattr(cfg, name) > 0:
             raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
     for name, least in (("substeps", 1), ("frenet_window", 3), ("road_bank_size", 1)):
         if getattr(cfg, name) < least:
             raise ValueError(f"{name} must be >= {least}, got {getattr(cfg, name)}")
-    if len(cfg.road_length_m) != 2 or not 0 < cfg.road_length_m[0] <= cfg.road_length_m[1]:
-        raise ValueError(f"road_length_m must be [min, max] with 0 < min <= max, got {cfg.road_length_m}")
+    _check_min_max(cfg, "road_length_m", "min > 0", lambda lo, hi: lo > 0)
     if cfg.lidar_rays < 0:
         raise ValueError(f"lidar_rays must be >= 0, got {cfg.lidar_rays}")
     if cfg.start_speed_mps < 0:
         raise ValueError(f"start_speed_mps must be >= 0, got {cfg.start_speed_mps}")
-    if isinstance(cfg, RaceConfig) and (cfg.stall_speed_mps < 0 or cfg.stall_grace_steps < 0):
-        raise ValueError(f"stall_speed_mps and stall_grace_steps must be >= 0, got {cfg.stall_speed_mps}, "
-                         f"{cfg.stall_grace_steps}")
-    if isinstance(cfg, RaceConfig) and (len(cfg.circuit_anchors) != 2
-                                        or not 3 <= cfg.circuit_anchors[0] <= cfg.circuit_anchors[1]):
-        raise ValueError(f"circuit_anchors must be [min, max] with 3 <= min <= max, got {cfg.circuit_anchors}")
-    if isinstance(cfg, RaceConfig) and not cfg.circuit_min_radius_m > 0:
-        raise ValueError(f"circuit_min_radius_m must be positive, got {cfg.circuit_min_radius_m}")
-    if isinstance(cfg, RaceConfig) and (len(cfg.circuit_handle_fraction) != 2
-                                        or not 0 < cfg.circuit_handle_fraction[0] <= cfg.circuit_handle_fraction[1] < 1):
-        raise ValueError("circuit_handle_fraction must be [min, max] with 0 < min <= max < 1, got "
-                         f"{cfg.circuit_handle_fraction}")
-    if isinstance(cfg, RaceConfig) and (cfg.laps < 1 or cfg.sectors < 1):
-        raise ValueError(f"laps and sectors must be >= 1, got laps={cfg.laps}, sectors={cfg.sectors}")
+    if isinstance(cfg, RaceConfig):
+        for name, least in (("stall_speed_mps", 0), ("stall_grace_steps", 0), ("laps", 1), ("sectors", 1)):
+            if getattr(cfg, name) < least:
+                raise ValueError(f"{name} must be >= {least}, got {getattr(cfg, name)}")
+        _check_min_max(cfg, "circuit_anchors", "min >= 3", lambda lo, hi: lo >= 3)
+        _check_min_max(cfg, "circuit_handle_fraction", "0 < min, max < 1", lambda lo, hi: lo > 0 and hi < 1)
     if isinstance(cfg, TorConfig):
         if not 0.0 <= cfg.tor_min_fraction <= cfg.tor_max_fraction <= 1.0:
             raise ValueError("need 0 <= tor_min_fraction <= tor_max_fraction <= 1, got "

@@ -30,14 +30,14 @@ read them; recomputing them inside one fused loop made the compiled lidar about 
 dynamics' unrolled substeps take minutes, hence the separate observation function."""
 
 
-def _keep_guard(entry) -> bool:
-    """Drop Dynamo's guard on the size of tensordict's ``is_tensorclass`` cache: any new class
-    checked anywhere in the process grows it, and each growth recompiled the step (about 10 s)."""
-    return "_TENSORCLASS_MEMO" not in entry.name
+def _guard_filter(entries) -> list[bool]:
+    """Keep every Dynamo guard but the one on the size of tensordict's ``is_tensorclass`` cache: any
+    new class checked anywhere in the process grows it, and each growth recompiled the step (~10 s)."""
+    return ["_TENSORCLASS_MEMO" not in entry.name for entry in entries]
 
 
 def _compile(fn, *, dynamic: bool, options: dict | None = None):
-    options = {**(options or {}), "guard_filter_fn": lambda entries: [_keep_guard(e) for e in entries]}
+    options = {**(options or {}), "guard_filter_fn": _guard_filter}
     return torch.compile(fn, fullgraph=True, dynamic=dynamic, options=options)
 
 

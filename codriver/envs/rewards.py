@@ -18,7 +18,8 @@ RACE_TERMS = ("progress", "finish", "off_track", "turning_back", "moving_backwar
 REFERENCE_SPEED_MPS = 20.0
 """v_ref of race paper (004) eq. (7), Table A.2: the progress term in metres is divided by it."""
 RACE_WEIGHTS = {"progress": 1.0 / REFERENCE_SPEED_MPS, "finish": 100.0, "off_track": -10.0,
-                "turning_back": -10.0, "moving_backwards": -10.0, "low_progress": -10.0, "stalled": -10.0, "action": -1.0}
+                "turning_back": -10.0, "moving_backwards": -10.0, "low_progress": -10.0, "stalled": -10.0,
+                "action": -1.0}
 """Race paper (004) Table A.2 values; "action" enters eq. (10) with a minus sign. Progress is
 weighted 1 / v_ref as in eq. (7) (the constant -ts of eq. (7) is dropped, as eq. (8) does), so a
 -10 penalty weighs as much as 200 m of progress, as in the paper's Table A.2 scale. "stalled" is
@@ -70,9 +71,9 @@ def race_events(track_pos: torch.Tensor, heading_error_rad: torch.Tensor,
     (The table's "damage" has no counterpart: the race scenario has no collisions.)
 
     Not in the table: stalled, progressing slower than ``stall_speed_mps`` after more than
-    ``stall_grace_steps`` steps (off when ``stall_speed_mps`` is 0). A car that brakes to a stop with a positive return is caught by
-    none of the table's events and sits until the time limit (6000 useless steps of a training
-    slot, and a deterministic policy that never drives on).
+    ``stall_grace_steps`` steps (off when ``stall_speed_mps`` is 0). A car that brakes to a stop
+    with a positive return is caught by none of the table's events and sits until the time limit
+    (6000 useless steps of a training slot, and a deterministic policy that never drives on).
     """
     return {
         "off_track": track_pos.abs() > off_track_limit,
