@@ -196,6 +196,7 @@ def bench_sb3(cfg: DictConfig, warmup: int, iterations: int) -> SideResult:
     """SB3 ``PPO.learn`` on the same env through ``DrivingVectorEnv`` and ``SB3VecEnv``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecMonitor
 
     from codriver.envs.gym import DrivingVectorEnv
@@ -208,6 +209,7 @@ def bench_sb3(cfg: DictConfig, warmup: int, iterations: int) -> SideResult:
     adapter_timer = CallTimer(adapter, "step_wait")
     model = PPO("MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0,
                 **sb3_ppo_kwargs(cfg))
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a /tmp/SB3-<time> folder
     result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
     marks: list[tuple[float, float, float, float]] = []  # rollout start, rollout end, env s, torch env s
     load = LoadMeter()
