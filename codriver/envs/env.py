@@ -109,6 +109,19 @@ class DrivingEnv(EnvBase):
         """The scenario's own state [B] (``RaceState`` or ``TorState``)."""
         return self._task
 
+    def slot_state(self) -> dict[str, torch.Tensor]:
+        """Copies of the per-slot random streams and episode counters: with them restored
+        (``load_slot_state``), the next reset of every slot draws exactly what it would have drawn
+        (counter-based RNG, ``codriver.envs.rng``)."""
+        return {"streams": self._streams.clone(), "episode": self._episode.clone()}
+
+    def load_slot_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore a ``slot_state``; a batch size other than this env's raises."""
+        streams, episode = state["streams"], state["episode"]
+        if streams.shape != self._streams.shape or episode.shape != self._episode.shape:
+            raise ValueError(f"slot state of {episode.shape[0]} slots for an env of {self._episode.shape[0]}")
+        self._streams, self._episode = streams.to(self.device).clone(), episode.to(self.device).clone()
+
     # -- EnvBase --------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         if seed is not None:

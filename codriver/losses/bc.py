@@ -17,7 +17,7 @@ from torch import nn
 from torchrl.objectives import BCLoss as TorchRLBCLoss
 
 from codriver.keys import ACTION, HUMAN_INTERVENE
-from codriver.losses.td3 import trainable_parameters
+from codriver.losses.params import trainable_parameters
 
 __all__ = ["BCLoss", "bc_coefficient"]
 

@@ -27,7 +27,7 @@ from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from torch import nn
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from codriver.losses.td3 import trainable_parameters
+from codriver.losses.params import trainable_parameters
 
 
 class PPOLoss(ClipPPOLoss):

@@ -25,11 +25,7 @@ from torchrl.data import TensorSpec
 from torchrl.objectives import SoftUpdate, ValueEstimators
 from torchrl.objectives import TD3Loss as TorchRLTD3Loss
 
-
-def trainable_parameters(params) -> list[nn.Parameter]:
-    """The ``nn.Parameter`` leaves of a ``TensorDictParams`` (buffers left out), in sorted-key order."""
-    leaves = (params.get(key) for key in sorted(params.keys(True, True), key=str))
-    return [leaf for leaf in leaves if isinstance(leaf, nn.Parameter)]
+from codriver.losses.params import trainable_parameters
 
 
 class TD3Loss(TorchRLTD3Loss):

@@ -42,10 +42,10 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, ObservationNorm, RewardSum, TransformedEnv
 
 from codriver.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.config import resolve_device
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
-from codriver.training.demonstrations import ExpertActions
 from codriver.training.evaluation import episode_metrics, evaluate, scene_arrays, summarize_metrics
 
 log = logging.getLogger("codriver.train")
@@ -63,18 +63,6 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
-
-
-def env_slot_state(env: EnvBase) -> dict[str, torch.Tensor]:
-    """The per-slot random streams and episode counters of a ``DrivingEnv`` (counter-based RNG:
-    with them, the next reset of every slot draws exactly what it would have drawn)."""
-    base = getattr(env, "base_env", env)
-    return {"streams": base._streams.clone(), "episode": base._episode.clone()}
-
-
-def set_env_slot_state(env: EnvBase, state: dict[str, torch.Tensor]) -> None:
-    base = getattr(env, "base_env", env)
-    base._streams, base._episode = state["streams"].to(base.device), state["episode"].to(base.device)
 
 
 def fit_observation_norm(env: EnvBase, steps: int, min_scale: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -135,7 +123,7 @@ class Trainer(abc.ABC):
         """The human source of ``cfg.human`` around the env's autopilot, or None (``human=none``)."""
         if self.cfg.human is None or self.cfg.human.get("_target_") is None:
             return None
-        self.expert = ExpertActions(self.env, "autopilot")
+        self.expert = AutopilotExpert(self.env)
         return instantiate(self.cfg.human)(expert=self.expert, action_spec=self.action_spec,
                                            seed=derived_seed(self.cfg.seed, "human"))
 
@@ -187,14 +175,14 @@ class Trainer(abc.ABC):
             "modules": self.modules_state(),
             "human": None if self.human is None else {"source": self.human.state_dict(),
                                                       "expert": self.expert.state_dict()},
-            "env_slots": env_slot_state(self.env),
+            "env_slots": self.env.base_env.slot_state(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a checkpoint; the RNG and human states wait for ``_restore_policy_side``."""
         self.frames, self.iteration, self.best_score = state["frames"], state["iteration"], state["best_score"]
         self.load_modules_state(state["modules"])
-        set_env_slot_state(self.env, state["env_slots"])
+        self.env.base_env.load_slot_state(state["env_slots"])
         self._pending_state = state
 
     def _restore_policy_side(self) -> None:

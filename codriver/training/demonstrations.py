@@ -13,34 +13,18 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from codriver.collectors.demonstrations import load_demonstrations, record_demonstrations
-from codriver.envs.autopilot import AutopilotPolicy
+from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.keys import ACTION, OBSERVATION
 
 EXPERT_SOURCES = ("autopilot",)
 
 
 def expert_policy(env, source: str):
-    """The env's scripted expert as a TensorDict policy writing ``ACTION`` (``AutopilotPolicy``)."""
+    """The env's scripted expert as a TensorDict policy writing ``ACTION``: the scenario's own
+    autopilot (``AutopilotExpert``; race speeds on the race scenario)."""
     if source not in EXPERT_SOURCES:
         raise ValueError(f"demonstrations.source: unknown {source!r}; choose one of {EXPERT_SOURCES}")
-    return AutopilotPolicy(getattr(env, "base_env", env))
-
-
-class ExpertActions:
-    """The expert as ``expert(td) -> action [B, A]`` (a simulated human's expert); leaves ``td``
-    alone. Its state (the autopilot's speed-band hysteresis) is checkpointed with the run."""
-
-    def __init__(self, env, source: str):
-        self.policy = expert_policy(env, source)
-
-    def __call__(self, td: TensorDictBase) -> torch.Tensor:
-        return self.policy(TensorDict({}, batch_size=td.batch_size, device=td.device)).get(ACTION)
-
-    def state_dict(self) -> dict[str, torch.Tensor]:
-        return {"throttle_on": self.policy.throttle_on.clone()}
-
-    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
-        self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
+    return AutopilotExpert(env).policy
 
 
 def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:

@@ -46,6 +46,13 @@ class AutopilotExpert:
         steer, _, _, _ = autopilot(drive.road_idx, drive.vertex_idx, drive.s_m, drive.vehicle, self.policy.throttle_on)
         return steer, autopilot.speed_limit_ahead(drive.road_idx, drive.vertex_idx)
 
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The autopilot's speed-band hysteresis (checkpointed with a run)."""
+        return {"throttle_on": self.policy.throttle_on.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
+
 
 def road_edge_trigger(env, *, max_track_position: float = 0.8, max_heading_error_rad: float = 0.5) -> AnyTrigger:
     """The simulated human's state rule for a codriver env (Hug-DRL's lateral-error trigger,
