@@ -400,7 +400,8 @@ class EvaluateSchema:
     """Top level of ``codriver/conf/evaluate.yaml`` (``codriver-eval checkpoint=<run dir> ...``).
 
     ``env=<scenario>`` (the env group) names the scenario, default the run's; it must be the one the
-    policy was trained on, and every other env field comes from the run's config,
+    policy was trained on, and every other env field comes from the run's config unless the command
+    line sets it (``env.compile=false``),
     ``track`` a built-in track or a track CSV (race), ``heldout`` the held-out road bank (else the
     training bank) when no track is given; ``env_overrides`` reach any other scenario field.
     """

@@ -2,6 +2,7 @@
 
     codriver-eval checkpoint=<run dir> env=race track=<track CSV> episodes=8   # a Hydra app
     codriver-eval checkpoint=<run dir> which=last heldout=false               # training roads
+    codriver-eval checkpoint=<run dir> env=race env.lidar_range_m=200 ...     # change an env field
     codriver-eval summarize <multirun dir> [--metric eval/return ...]         # codriver.eval.summarize
     codriver-eval recover <file.mcap> [<out.mcap>]                            # codriver.logger.recover
 
@@ -60,19 +61,41 @@ def build_policy(run_cfg: DictConfig, state: dict, obs_dim: int, action_spec, de
     return policy.to(device)
 
 
-def evaluation_env(cfg: DictConfig, run_cfg: DictConfig, state: dict, device: torch.device):
-    """The run's env config with this evaluation's scenario, roads, batch and seed."""
+def command_line_env_fields(overrides: list[str]) -> list[str]:
+    """The env fields a command line sets as ``env.<field>=<value>`` (``env=race`` itself names
+    only the scenario; every other field comes from the run unless set like this)."""
+    fields = []
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key.startswith("env.") and key[4:].split(".")[0] not in fields:
+            fields.append(key[4:].split(".")[0])
+    return fields
+
+
+def evaluation_env(cfg: DictConfig, run_cfg: DictConfig, state: dict, device: torch.device,
+                   env_fields: list[str] = ()):
+    """The run's env config with this evaluation's scenario, roads, batch and seed; ``env_fields``
+    (``command_line_env_fields``) are taken from ``cfg.env`` as well."""
     scenario = run_cfg.env.scenario if cfg.env is None else cfg.env.scenario
     if scenario != run_cfg.env.scenario:
         raise ValueError(f"env={scenario}: the policy was trained on env={run_cfg.env.scenario} (its observation "
                          f"and action layout); evaluate it there")
+    if env_fields and cfg.env is None:
+        raise ValueError(f"env.{env_fields[0]}=...: name the scenario too (env=race or env=tor)")
+    from_command_line = {name: _plain(cfg.env[name]) for name in env_fields}
     overrides = {"batch_size": cfg.episodes, "seed": cfg.seed, "device": str(device), "heldout": cfg.heldout,
-                 **OmegaConf.to_container(run_cfg.eval.env_overrides), **OmegaConf.to_container(cfg.env_overrides)}
+                 **OmegaConf.to_container(run_cfg.eval.env_overrides), **from_command_line,
+                 **OmegaConf.to_container(cfg.env_overrides)}
     if cfg.track is not None:
         overrides["track"] = cfg.track
     base = instantiate(run_cfg.env, **overrides)
     obs_norm = state["obs_norm"]
     return wrap_env(base, None if obs_norm is None else tuple(t.to(device) for t in obs_norm))
+
+
+def _plain(value):
+    """A config value as plain Python (lists and dicts out of OmegaConf containers)."""
+    return OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
 
 
 def output_dir(cfg: DictConfig) -> Path:
@@ -128,11 +151,12 @@ def plot_episodes(path: Path, arrays: dict, rollout) -> None:
     plt.close(fig)
 
 
-def run_evaluation(cfg: DictConfig) -> dict:
-    """Evaluate ``cfg.checkpoint``; returns the summary written to ``summary.json``."""
+def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
+    """Evaluate ``cfg.checkpoint``; returns the summary written to ``summary.json``. ``env_fields``:
+    the ``env.<field>`` keys the command line set (``command_line_env_fields``)."""
     device = torch.device(resolve_device(cfg.device))
     run_cfg, state = load_run(cfg.checkpoint, cfg.which)
-    env = evaluation_env(cfg, run_cfg, state, device)
+    env = evaluation_env(cfg, run_cfg, state, device, env_fields)
     policy = build_policy(run_cfg, state, int(env.observation_spec["observation"].shape[-1]),
                           env.action_spec_unbatched, device)
     rollout, poses = evaluate(policy, env, cfg.max_steps, seed=cfg.seed)
@@ -163,7 +187,9 @@ def run_evaluation(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def _evaluate_app(cfg: DictConfig) -> None:
-    run_evaluation(cfg)
+    from hydra.core.hydra_config import HydraConfig
+
+    run_evaluation(cfg, command_line_env_fields(list(HydraConfig.get().overrides.task)))
 
 
 def main(argv: list[str] | None = None) -> int | None:

@@ -14,7 +14,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf, open_dict
 
 from codriver.config import register
-from codriver.evaluate import main
+from codriver.evaluate import command_line_env_fields, main
 from codriver.logger.reader import read_scalars, schema_names
 from codriver.train import run
 
@@ -69,6 +69,20 @@ def test_default_output_dir_is_inside_the_run(trained_run):
     main([f"checkpoint={trained_run}", "episodes=1", "max_steps=20", "scenes=0"])
     out = trained_run / "eval" / "heldout_best"
     assert (out / "summary.json").is_file() and not (out / "episodes.mcap").exists()
+
+
+def test_env_fields_on_the_command_line_reach_the_evaluation_env(trained_run, circle_csv, tmp_path):
+    out = tmp_path / "eval"
+    main([f"checkpoint={trained_run}", "env=race", "env.max_time_s=1.0", f"track={circle_csv}", "episodes=1",
+          "max_steps=40", "scenes=0", f"out={out}"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["per_episode"]["length"] == [20.0]  # 1 s at 20 Hz, not the run's 300 s limit
+
+
+def test_command_line_env_fields_are_the_top_level_env_keys():
+    overrides = ["env=race", "env.compile=false", "+env.vehicle_params.mass_kg=900", "env.vehicle_params.x=1",
+                 "track=a.csv", "eval.env_overrides.heldout=true"]
+    assert command_line_env_fields(overrides) == ["compile", "vehicle_params"]
 
 
 def test_wrong_scenario_is_refused_naming_both(trained_run, tmp_path, capsys):
