@@ -81,6 +81,9 @@ class RaceConfig(ScenarioConfig):
     sectors: int = 3
     random_start: bool = False
     """Start at a uniformly random point of the lap instead of the start line."""
+    start_speed_min_mps: Optional[float] = None
+    """None: every start at ``start_speed_mps``; else a uniformly random speed in
+    [start_speed_min_mps, start_speed_mps], drawn per episode."""
     off_track_limit: float = 1.2
     backwards_speed_mps: float = 0.5
     low_progress_steps: int = 500
@@ -168,6 +171,9 @@ def validate_config(cfg: ScenarioConfig) -> None:
         for name, least in (("stall_speed_mps", 0), ("stall_grace_steps", 0), ("laps", 1), ("sectors", 1)):
             if getattr(cfg, name) < least:
                 raise ValueError(f"{name} must be >= {least}, got {getattr(cfg, name)}")
+        if cfg.start_speed_min_mps is not None and not 0 <= cfg.start_speed_min_mps <= cfg.start_speed_mps:
+            raise ValueError(f"start_speed_min_mps must be null or in [0, start_speed_mps={cfg.start_speed_mps}], "
+                             f"got {cfg.start_speed_min_mps}")
         _check_min_max(cfg, "circuit_anchors", "min >= 3", lambda lo, hi: lo >= 3)
         _check_min_max(cfg, "circuit_handle_fraction", "0 < min, max < 1", lambda lo, hi: lo > 0 and hi < 1)
     if isinstance(cfg, TorConfig):

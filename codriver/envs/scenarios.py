@@ -32,7 +32,7 @@ REACTION_METHODS = ("none", "accelerator", "brake", "steering")
 """("next", "info", "reaction_method") codes: index into this tuple."""
 OUTCOMES = ("running", "reached_end", "off_road", "time_limit")
 """("next", "info", "outcome") codes: index into this tuple."""
-_DRAW_ROAD, _DRAW_START, _DRAW_TOR = 0, 1, 2
+_DRAW_ROAD, _DRAW_START, _DRAW_TOR, _DRAW_SPEED = 0, 1, 2, 3
 
 
 @tensorclass
@@ -239,7 +239,10 @@ class RaceScenario(Scenario):
         length = self.bank.length_m[road]
         u = slot_uniform(stream, episode, _DRAW_START)
         s0 = u * length if cfg.random_start else torch.zeros_like(length)
-        drive = self.start(road, s0, cfg.start_speed_mps)
+        speed = cfg.start_speed_mps
+        if cfg.start_speed_min_mps is not None:
+            speed = cfg.start_speed_min_mps + (speed - cfg.start_speed_min_mps) * slot_uniform(stream, episode, _DRAW_SPEED)
+        drive = self.start(road, s0, speed)
         zeros = torch.zeros_like(s0)
         race = RaceState(laps=torch.zeros_like(road), lap_start_s=zeros, lap_time_s=zeros.clone(),
                          sector_start_s=zeros.clone(),

@@ -104,6 +104,22 @@ def test_a_car_braked_to_a_stop_terminates_as_stalled_after_the_grace_steps():
     assert nxt["reward"][:, -1].lt(-9.0).all()
 
 
+def test_start_speeds_are_drawn_per_episode_within_their_range():
+    env = make_env("race", batch_size=512, seed=4, start_speed_mps=20.0, start_speed_min_mps=10.0)
+    first = env.drive_state.vehicle.vx_mps.clone()
+    assert first.min() >= 10.0 and first.max() <= 20.0
+    assert abs(float(first.mean()) - 15.0) < 0.4  # uniform: mean 15, std of the mean 2.9 / sqrt(512)
+    env.reset()
+    again = env.drive_state.vehicle.vx_mps
+    assert not torch.equal(first, again), "a new episode draws a new speed"
+    twin = make_env("race", batch_size=512, seed=4, start_speed_mps=20.0, start_speed_min_mps=10.0)
+    assert torch.equal(twin.drive_state.vehicle.vx_mps, first), "the seed fixes the draws"
+    fixed = make_env("race", batch_size=4, start_speed_mps=20.0)
+    assert fixed.drive_state.vehicle.vx_mps.eq(20.0).all()
+    with pytest.raises(ValueError, match="start_speed_min_mps"):
+        make_env("race", batch_size=1, start_speed_mps=5.0, start_speed_min_mps=6.0)
+
+
 def tor_env(**overrides):
     """Short open roads (150-200 m), so episodes take a few hundred steps."""
     return make_env("tor", batch_size=1, road_bank_size=8, seed=2, road_length_m=[150.0, 200.0],

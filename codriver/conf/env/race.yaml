@@ -10,6 +10,8 @@ track: null
 compile: true
 # Training episodes start anywhere on the lap at 25 m/s, so every corner is met at speed from the
 # first batch (with standing starts at the line PPO learned full throttle long before braking);
-# evaluation starts standing at the start line (conf/eval_env/race.yaml).
+# evaluation starts standing at the start line (conf/eval_env/race.yaml). start_speed_min_mps=0
+# draws training start speeds in [0, 25] m/s instead.
 random_start: true
 start_speed_mps: 25.0
+start_speed_min_mps: null

@@ -5,3 +5,4 @@ eval:
   env_overrides:
     random_start: false
     start_speed_mps: 0.0
+    start_speed_min_mps: null
