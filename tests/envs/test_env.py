@@ -131,6 +131,18 @@ def test_episode_counters_survive_in_place_changes_to_handed_out_tensors():
     assert env.reset()[EPISODE].squeeze(-1).tolist() == [2, 2]
 
 
+def test_a_restored_slot_state_repeats_the_next_resets_draws():
+    env = make_env("race", batch_size=3, seed=5, **SHORT)
+    env.reset()
+    saved = env.slot_state()
+    first = env.reset()[OBSERVATION]
+    env.reset()
+    env.load_slot_state(saved)
+    assert torch.equal(env.reset()[OBSERVATION], first)
+    with pytest.raises(ValueError, match="slot state of 3 slots for an env of 2"):
+        make_env("race", batch_size=2, **SHORT).load_slot_state(saved)
+
+
 def test_non_finite_actions_raise_naming_the_slots():
     env = make_env("race", batch_size=4)
     td = env.reset()
