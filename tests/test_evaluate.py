@@ -135,3 +135,33 @@ def test_episode_metrics_keep_the_first_episode_and_expand_tor_codes():
     assert m["finished"].tolist() == [1.0, 0.0]
     assert m["outcome_reached_end"].tolist() == [1.0, 0.0] and m["outcome_running"].tolist() == [0.0, 1.0]
     assert m["lap_completed"].tolist() == [0.0, 0.0]
+
+
+def test_episode_metrics_name_the_event_that_ended_each_episode():
+    import torch
+    from tensordict import TensorDict
+
+    from codriver.envs.rewards import RACE_EVENTS
+    from codriver.training.evaluation import episode_metrics
+
+    done = torch.tensor([[0, 1, 0], [0, 0, 0]], dtype=torch.bool)[..., None]
+    terms = {event: torch.zeros(2, 3, 1) for event in RACE_EVENTS}
+    terms["off_track"][0, 1] = 1.0  # ends episode 0
+    terms["stalled"][0, 2] = 1.0  # after the first episode: not counted
+    terms["stalled"][1, 2] = 1.0  # slot 1 never finished: its last step is no end event
+    rollout = TensorDict({"next": {"done": done, "terminated": done.clone(), "reward": torch.zeros(2, 3, 1),
+                                   "reward_terms": terms}}, [2, 3])
+    m = episode_metrics(rollout)
+    assert m["ended_off_track"].tolist() == [1.0, 0.0]
+    assert m["ended_stalled"].tolist() == [0.0, 0.0]
+    assert m["ended_turning_back"].tolist() == [0.0, 0.0]
+
+
+def test_race_events_are_the_listed_ones():
+    import torch
+
+    from codriver.envs.rewards import RACE_EVENTS, race_events
+
+    z = torch.zeros(2)
+    events = race_events(z, z, z, z.long(), z, off_track_limit=1.2, backwards_speed_mps=0.5, low_progress_steps=500)
+    assert tuple(events) == RACE_EVENTS

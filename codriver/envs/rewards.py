@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import torch
 
-RACE_TERMS = ("progress", "finish", "off_track", "turning_back", "moving_backwards",
-              "low_progress", "stalled", "action")
+RACE_EVENTS = ("off_track", "turning_back", "moving_backwards", "low_progress", "stalled")
+"""The termination events of ``race_events``, each a 0/1 reward term."""
+RACE_TERMS = ("progress", "finish", *RACE_EVENTS, "action")
 REFERENCE_SPEED_MPS = 20.0
 """v_ref of race paper (004) eq. (7), Table A.2: the progress term in metres is divided by it."""
 RACE_WEIGHTS = {"progress": 1.0 / REFERENCE_SPEED_MPS, "finish": 100.0, "off_track": -10.0,

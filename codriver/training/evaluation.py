@@ -10,7 +10,9 @@ and keeps, for every slot, its *first* episode (the steps up to and including it
 - every scenario fact ``("next", "info", name)`` [B, T, 1] at the episode's last step (laps, lap
   time, progress, average speed, ...), so new facts of a scenario appear without code here; the
   coded TOR facts ``outcome`` and ``reaction_method`` become one indicator per category;
-- race: ``lap_completed`` (laps >= 1) and ``lap_time_s`` (NaN where no lap was completed).
+- race: ``lap_completed`` (laps >= 1), ``lap_time_s`` (NaN where no lap was completed) and
+  ``ended_<event>`` for each termination event of ``rewards.RACE_EVENTS`` (1 where that event
+  ended the episode: what to look at when a policy fails on a new track).
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 from codriver.envs import OUTCOMES, REACTION_METHODS
-from codriver.keys import DONE, INFO, NEXT, REWARD, TERMINATED
+from codriver.envs.rewards import RACE_EVENTS
+from codriver.keys import DONE, INFO, NEXT, REWARD, TERMINATED, reward_term
 
 CATEGORIES = {"outcome": OUTCOMES, "reaction_method": REACTION_METHODS}
 """Integer-coded TOR facts, reported as one indicator per category (``outcome_reached_end`` is the
@@ -89,6 +92,11 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
                     metrics[f"{label}_{category}"] = (at_end == code).float()
                 continue
             metrics[label] = at_end.float()
+    for event in RACE_EVENTS:
+        term = rollout.get(reward_term(event), None)
+        if term is not None:
+            at_end = term.squeeze(-1).gather(-1, last[:, None]).squeeze(-1)
+            metrics[f"ended_{event}"] = ((at_end != 0) & done.any(-1)).float()
     if "laps" in metrics:
         metrics["lap_completed"] = (metrics["laps"] >= 1).float()
         if "lap_time" in metrics:
