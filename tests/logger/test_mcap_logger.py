@@ -183,7 +183,7 @@ def test_resume_keeps_scalars_up_to_the_checkpoint_and_continues_the_same_channe
 _ENDINGS = textwrap.dedent("""
     # One interpreter imports the logger once, then forks a child per ending (cheaper than a
     # fresh interpreter per case); each child exits the way a training run would.
-    import json, os, signal, sys, time
+    import json, os, signal, sys, threading, time
     from codriver.logger import MCAPLogger
     codes = {}
     for ending in ("SIGTERM", "SIGINT", "exception"):
@@ -195,8 +195,11 @@ _ENDINGS = textwrap.dedent("""
                 logger.log_scalar("train/loss", float(k), step=k)
             if ending == "exception":
                 raise RuntimeError("boom")
-            os.kill(os.getpid(), getattr(signal, ending))
+            # to the main thread: a process-directed signal may go to the logger's flush thread,
+            # and the main thread would then see it only after its sleep
+            signal.pthread_kill(threading.main_thread().ident, getattr(signal, ending))
             time.sleep(10)
+            os._exit(99)  # the signal was not acted on
         _, status = os.waitpid(pid, 0)
         codes[ending] = os.waitstatus_to_exitcode(status)
     print(json.dumps(codes))
