@@ -185,6 +185,9 @@ _ENDINGS = textwrap.dedent("""
     # fresh interpreter per case); each child exits the way a training run would.
     import json, os, signal, sys, threading, time
     from codriver.logger import MCAPLogger
+    # a run started from a terminal: Ctrl-C raises KeyboardInterrupt (a test runner started in the
+    # background of a non-interactive shell passes SIGINT down ignored, and Python keeps it so)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     codes = {}
     for ending in ("SIGTERM", "SIGINT", "exception"):
         pid = os.fork()
