@@ -209,7 +209,7 @@ def bench_sb3(cfg: DictConfig, warmup: int, iterations: int) -> SideResult:
     adapter_timer = CallTimer(adapter, "step_wait")
     model = PPO("MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0,
                 **sb3_ppo_kwargs(cfg))
-    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a /tmp/SB3-<time> folder
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes an SB3-<time> folder in the temp dir
     result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
     marks: list[tuple[float, float, float, float]] = []  # rollout start, rollout end, env s, torch env s
     load = LoadMeter()

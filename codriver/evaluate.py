@@ -64,12 +64,8 @@ def build_policy(run_cfg: DictConfig, state: dict, obs_dim: int, action_spec, de
 def command_line_env_fields(overrides: list[str]) -> list[str]:
     """The env fields a command line sets as ``env.<field>=<value>`` (``env=race`` itself names
     only the scenario; every other field comes from the run unless set like this)."""
-    fields = []
-    for item in overrides:
-        key = item.split("=", 1)[0].lstrip("+~")
-        if key.startswith("env.") and key[4:].split(".")[0] not in fields:
-            fields.append(key[4:].split(".")[0])
-    return fields
+    keys = (item.split("=", 1)[0].lstrip("+~") for item in overrides)
+    return list(dict.fromkeys(key.split(".")[1] for key in keys if key.startswith("env.")))
 
 
 def evaluation_env(cfg: DictConfig, run_cfg: DictConfig, state: dict, device: torch.device,

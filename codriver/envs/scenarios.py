@@ -9,6 +9,7 @@ bank, the car and the config as constants, so ``DrivingEnv`` can ``torch.compile
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -299,8 +300,7 @@ class RaceScenario(Scenario):
                                                   cfg.action_penalty_bound)}
         reward = rewards.weighted_sum(terms, self.weights)
         new.episode_return = drive.episode_return + reward
-        terminated = events["off_track"] | events["turning_back"] | events["moving_backwards"] \
-            | events["low_progress"] | events["stalled"]
+        terminated = functools.reduce(torch.logical_or, events.values())  # every race event terminates
         truncated = (finished | (new.steps >= self.max_steps)) & ~terminated
         return new, race, StepResult(reward, terms, self.info(new, race), terminated, truncated)
 
