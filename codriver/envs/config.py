@@ -73,6 +73,9 @@ class RaceConfig(ScenarioConfig):
     64 training circuits have medians of 10.7 m, 420 m (10 % over 810 m) and 4.2 km."""
     circuit_handle_fraction: List[float] = field(default_factory=lambda: [0.05, 0.45])
     """Bezier handle length as a fraction of the chord, [min, max] (``roads.bezier_circuit``)."""
+    circuit_width_m: List[float] = field(default_factory=lambda: [10.0, 15.0])
+    """Total track width of a procedural circuit, [min, max] m, drawn per circuit (the real circuits'
+    half-widths span 3.5-9.4 m)."""
     circuit_anchors: List[int] = field(default_factory=lambda: [10, 18])
     """Corners (Bezier anchors) per procedural circuit, [min, max]: with these, 3.2 corners under
     20 m radius per circuit on average, as on the real circuits (3.1)."""
@@ -175,6 +178,7 @@ def validate_config(cfg: ScenarioConfig) -> None:
             raise ValueError(f"start_speed_min_mps must be null or in [0, start_speed_mps={cfg.start_speed_mps}], "
                              f"got {cfg.start_speed_min_mps}")
         _check_min_max(cfg, "circuit_anchors", "min >= 3", lambda lo, hi: lo >= 3)
+        _check_min_max(cfg, "circuit_width_m", "min > 0", lambda lo, hi: lo > 0)
         _check_min_max(cfg, "circuit_handle_fraction", "0 < min, max < 1", lambda lo, hi: lo > 0 and hi < 1)
     if isinstance(cfg, TorConfig):
         if not 0.0 <= cfg.tor_min_fraction <= cfg.tor_max_fraction <= 1.0:

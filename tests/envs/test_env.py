@@ -202,7 +202,10 @@ def test_circuit_shape_keys_reach_the_procedural_bank_and_bad_ones_raise():
     assert float(radius_m.min()) >= 8.0 and float(radius_m.min()) < 15.0
     bank = make_env("race", track=None, road_bank_size=4, road_length_m=[2500.0, 3000.0]).scenario.bank
     assert 2500.0 * 0.98 <= float(bank.length_m.min()) and float(bank.length_m.max()) <= 3000.0 * 1.02
+    narrow = make_env("race", track=None, road_bank_size=4, circuit_width_m=[7.0, 7.0]).scenario.bank
+    assert torch.allclose(narrow.width_left_m, torch.tensor(3.5)) and torch.allclose(narrow.width_right_m, torch.tensor(3.5))
     for key, value in (("circuit_anchors", [2, 5]), ("circuit_handle_fraction", [0.5, 0.2]),
+                       ("circuit_width_m", [0.0, 5.0]),
                        ("circuit_min_radius_m", 0.0), ("stall_grace_steps", -1)):
         with pytest.raises(ValueError, match=key):
             make_env("race", track=None, road_bank_size=1, **{key: value})

@@ -7,6 +7,7 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv, VecMonitor
 
 from codriver.envs import make_env
@@ -103,6 +104,7 @@ def test_ppo_learns_a_few_rollouts():
     venv = VecMonitor(make_sb3_vec_env("race", n, **ENV_KWARGS))
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=32, n_epochs=2, seed=0, device="cpu",
                 policy_kwargs={"net_arch": [32]})
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder in the temp dir
     model.learn(total_timesteps=4 * n * n_steps)
     assert model.num_timesteps == 4 * n * n_steps
     assert len(model.ep_info_buffer) >= 3 * n, "20-step episodes end several times in 64 steps"
