@@ -76,6 +76,10 @@ class RaceConfig(ScenarioConfig):
     circuit_width_m: List[float] = field(default_factory=lambda: [10.0, 15.0])
     """Total track width of a procedural circuit, [min, max] m, drawn per circuit (the real circuits'
     half-widths span 3.5-9.4 m)."""
+    circuit_hairpin_probability: float = 0.0
+    """Chance that a corner anchor becomes a hairpin finger (``roads.add_hairpins``). The real
+    circuits have 0.62 corners per lap turning over 120 degrees at under 20 m radius; the default
+    bank 0.02, and 0.50 with 0.1."""
     circuit_anchors: List[int] = field(default_factory=lambda: [10, 18])
     """Corners (Bezier anchors) per procedural circuit, [min, max]: with these, 3.2 corners under
     20 m radius per circuit on average, as on the real circuits (3.1)."""
@@ -179,6 +183,8 @@ def validate_config(cfg: ScenarioConfig) -> None:
                              f"got {cfg.start_speed_min_mps}")
         _check_min_max(cfg, "circuit_anchors", "min >= 3", lambda lo, hi: lo >= 3)
         _check_min_max(cfg, "circuit_width_m", "min > 0", lambda lo, hi: lo > 0)
+        if not 0.0 <= cfg.circuit_hairpin_probability < 1.0:
+            raise ValueError(f"circuit_hairpin_probability must be in [0, 1), got {cfg.circuit_hairpin_probability}")
         _check_min_max(cfg, "circuit_handle_fraction", "0 < min, max < 1", lambda lo, hi: lo > 0 and hi < 1)
     if isinstance(cfg, TorConfig):
         if not 0.0 <= cfg.tor_min_fraction <= cfg.tor_max_fraction <= 1.0:

@@ -48,6 +48,7 @@ def road_bank(cfg: ScenarioConfig, device) -> RoadBank:
     seed = cfg.road_bank_seed + (HELDOUT_SEED_OFFSET if cfg.heldout else 0)
     first_id = cfg.road_bank_size if cfg.heldout else 0
     shape = ({"min_radius_m": cfg.circuit_min_radius_m, "handle_fraction": tuple(cfg.circuit_handle_fraction),
-              "n_anchors": tuple(cfg.circuit_anchors), "width_m": tuple(cfg.circuit_width_m)} if isinstance(cfg, RaceConfig) else {})
+              "n_anchors": tuple(cfg.circuit_anchors), "width_m": tuple(cfg.circuit_width_m),
+              "hairpin_probability": cfg.circuit_hairpin_probability} if isinstance(cfg, RaceConfig) else {})
     return make_road_bank(kind, cfg.road_bank_size, seed, first_id=first_id, device=device,
                           length_m=tuple(cfg.road_length_m), **shape)

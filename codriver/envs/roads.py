@@ -231,8 +231,41 @@ def _uniform(rng: np.random.Generator, bounds, name: str) -> float:
     return float(rng.uniform(lo, hi))
 
 
+def add_hairpins(rng: np.random.Generator, anchors: np.ndarray, probability: float, depth,
+                 gap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Replace each anchor of a loop, with ``probability``, by a finger: the track turns off along
+    the loop's normal (outward or inward at random), runs ``depth`` out, turns 180 degrees in a half
+    circle of diameter ``gap`` and comes back parallel. ``depth`` and ``gap`` are (min, max) in the
+    loop's units (anchor radii are at most 1). A star-shaped loop alone has almost no corner over
+    120 degrees, where real circuits have one in two (``RaceConfig.circuit_hairpin_probability``).
+
+    A finger is four anchors: the two leg bases and the two ends of the half circle, whose one
+    cubic has handles 4/3 of its radius. Returns the anchors [K', 2], each anchor's tangent, rad,
+    and handle length (both sides), NaN where ``bezier_circuit`` draws them.
+    """
+    out, tangent, handle = [], [], []
+    for i, anchor in enumerate(anchors):
+        if rng.random() >= probability:
+            out.append(anchor)
+            tangent.append(np.nan)
+            handle.append(np.nan)
+            continue
+        travel = anchors[(i + 1) % len(anchors)] - anchors[i - 1]
+        travel = travel / np.linalg.norm(travel)
+        leg = np.array([travel[1], -travel[0]]) * (1.0 if rng.random() < 0.5 else -1.0)
+        radius, length = 0.5 * rng.uniform(*gap), rng.uniform(*depth)
+        tip = length - radius
+        out += [anchor - radius * travel, anchor - radius * travel + tip * leg,
+                anchor + radius * travel + tip * leg, anchor + radius * travel]
+        leg_rad = math.atan2(leg[1], leg[0])
+        tangent += [leg_rad, leg_rad, leg_rad + math.pi, leg_rad + math.pi]
+        handle += [np.nan, 4.0 / 3.0 * radius, 4.0 / 3.0 * radius, np.nan]
+    return np.stack(out), np.array(tangent), np.array(handle)
+
+
 def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width_m=(10.0, 15.0),
                    min_radius_m: float = 15.0, n_anchors=(8, 14), handle_fraction=(0.15, 0.45),
+                   hairpin_probability: float = 0.0, hairpin_depth=(0.05, 0.2), hairpin_gap=(0.03, 0.08),
                    margin_m: float = 3.0, ds_m: float = DEFAULT_DS_M, max_tries: int = 100) -> Polyline:
     """A closed circuit: a loop of cubic Bezier curves with aligned control points (thesis 3.3.2).
 
@@ -260,13 +293,24 @@ def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width
         angle = (np.arange(k) + rng.uniform(-0.35, 0.35, k)) * (2.0 * math.pi / k)
         radius = rng.uniform(0.45, 1.0, k)
         anchors = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        if hairpin_probability > 0.0:
+            anchors, fixed_tangent, fixed_handle = add_hairpins(rng, anchors, hairpin_probability,
+                                                                hairpin_depth, hairpin_gap)
+            k = len(anchors)
         if rng.random() < 0.5:
             anchors = anchors[::-1].copy()
+            if hairpin_probability > 0.0:
+                fixed_tangent, fixed_handle = fixed_tangent[::-1] + math.pi, fixed_handle[::-1].copy()
         chord = np.roll(anchors, -1, axis=0) - np.roll(anchors, 1, axis=0)
         tangent = np.arctan2(chord[:, 1], chord[:, 0]) + rng.normal(0.0, 0.3, k)
+        if hairpin_probability > 0.0:
+            tangent = np.where(np.isnan(fixed_tangent), tangent, fixed_tangent)
         seg = np.linalg.norm(np.roll(anchors, -1, axis=0) - anchors, axis=1)
         handle_out = rng.uniform(lo_h, hi_h, k) * seg
         handle_in = rng.uniform(lo_h, hi_h, k) * np.roll(seg, 1)
+        if hairpin_probability > 0.0:
+            handle_out = np.where(np.isnan(fixed_handle), handle_out, fixed_handle)
+            handle_in = np.where(np.isnan(fixed_handle), handle_in, fixed_handle)
         curves = aligned_control_points(anchors, tangent, handle_in, handle_out, closed=True)
         coarse = sample_bezier_path(*curves, closed=True, spacing_m=1e-2)
         scale = target_m / _cumulative_length(coarse, closed=True)[-1]

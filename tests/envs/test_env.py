@@ -198,14 +198,17 @@ def test_overrides_reach_the_config():
 def test_circuit_shape_keys_reach_the_procedural_bank_and_bad_ones_raise():
     """The default 8 m hairpin limit is below ``bezier_circuit``'s own 15 m: a corner between the
     two shows the key reached the generator."""
-    radius_m = 1.0 / make_env("race", track=None, road_bank_size=4).scenario.bank.curvature_1pm.abs().amax(-1)
+    plain = make_env("race", track=None, road_bank_size=4).scenario.bank
+    radius_m = 1.0 / plain.curvature_1pm.abs().amax(-1)
     assert float(radius_m.min()) >= 8.0 and float(radius_m.min()) < 15.0
     bank = make_env("race", track=None, road_bank_size=4, road_length_m=[2500.0, 3000.0]).scenario.bank
     assert 2500.0 * 0.98 <= float(bank.length_m.min()) and float(bank.length_m.max()) <= 3000.0 * 1.02
     narrow = make_env("race", track=None, road_bank_size=4, circuit_width_m=[7.0, 7.0]).scenario.bank
     assert torch.allclose(narrow.width_left_m, torch.tensor(3.5)) and torch.allclose(narrow.width_right_m, torch.tensor(3.5))
+    fingers = make_env("race", track=None, road_bank_size=4, circuit_hairpin_probability=0.1).scenario.bank
+    assert not torch.equal(fingers.x_m, plain.x_m)
     for key, value in (("circuit_anchors", [2, 5]), ("circuit_handle_fraction", [0.5, 0.2]),
-                       ("circuit_width_m", [0.0, 5.0]),
+                       ("circuit_width_m", [0.0, 5.0]), ("circuit_hairpin_probability", 1.0),
                        ("circuit_min_radius_m", 0.0), ("stall_grace_steps", -1)):
         with pytest.raises(ValueError, match=key):
             make_env("race", track=None, road_bank_size=1, **{key: value})

@@ -11,6 +11,7 @@ from codriver.envs.roads import (
     HELDOUT_SEED_OFFSET,
     Polyline,
     RoadBank,
+    add_hairpins,
     aligned_control_points,
     bezier_circuit,
     bezier_open_road,
@@ -279,6 +280,65 @@ def test_generators_take_their_ranges():
     road = bezier_open_road(np.random.default_rng(0), length_m=500.0, width_m=7.5, ds_m=1.0)
     seg = np.linalg.norm(np.diff(road.xy, axis=0), axis=1)
     assert len(road.xy) == 501 and abs(seg.sum() - 500.0) < 0.5
+
+
+def test_a_hairpin_finger_has_parallel_legs_and_a_half_circle_tip():
+    """Every anchor of a square (probability 1) becomes base, leg end, leg end, base: legs of
+    length depth - r along one normal, the two leg ends 2 r apart across the travel direction,
+    and the one cubic between them within 2 % of the half circle of radius r (handles 4/3 r put
+    its midpoint on the circle)."""
+    square = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    anchors, tangent_rad, handle = add_hairpins(np.random.default_rng(0), square, 1.0, (0.2, 0.4), (0.04, 0.08))
+    assert anchors.shape == (16, 2)
+    for f in range(4):
+        base_in, end_in, end_out, base_out = anchors[4 * f: 4 * f + 4]
+        radius = 0.5 * np.linalg.norm(end_out - end_in)
+        assert 0.02 <= radius <= 0.04
+        np.testing.assert_allclose(end_out - base_out, end_in - base_in)  # parallel legs of one length
+        leg = end_in - base_in
+        assert abs(leg @ (end_out - end_in)) < 1e-12  # legs at right angles to the tip's chord
+        assert 0.2 <= np.linalg.norm(leg) + radius <= 0.4
+        unit = leg / np.linalg.norm(leg)
+        direction = np.stack([np.cos(tangent_rad), np.sin(tangent_rad)], axis=1)[4 * f: 4 * f + 4]
+        np.testing.assert_allclose(direction, np.array([unit, unit, -unit, -unit]), atol=1e-12)  # out, then back
+        np.testing.assert_allclose(handle[4 * f + 1: 4 * f + 3], 4.0 / 3.0 * radius)
+        assert np.isnan(handle[[4 * f, 4 * f + 3]]).all()
+        h = 4.0 / 3.0 * radius
+        tip = cubic_bezier(end_in[None], (end_in + h * unit)[None], (end_out + h * unit)[None], end_out[None],
+                           np.linspace(0.0, 1.0, 101))[0]
+        from_centre = np.linalg.norm(tip - 0.5 * (end_in + end_out), axis=1)
+        assert np.abs(from_centre / radius - 1.0).max() < 0.02
+    kept, kept_tangent, kept_handle = add_hairpins(np.random.default_rng(0), square, 0.0, (0.2, 0.4), (0.04, 0.08))
+    np.testing.assert_array_equal(kept, square)
+    assert np.isnan(kept_tangent).all() and np.isnan(kept_handle).all()
+
+
+def turn_angles_deg(line: Polyline) -> np.ndarray:
+    """Total turn of each corner: runs of one sign of curvature above 1/80 1/m."""
+    before, after = line.xy - np.roll(line.xy, 1, 0), np.roll(line.xy, -1, 0) - line.xy
+    k = menger_curvature(line.xy, True) * np.sign(before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0])
+    ds = np.linalg.norm(np.roll(line.xy, -1, 0) - line.xy, axis=1)
+    sign = np.where(np.abs(k) > 1 / 80, np.sign(k), 0)
+    start = int(np.argmin(np.abs(sign)))
+    sign, turn = np.roll(sign, -start), np.roll(k * ds, -start)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], sign, [0]])) != 0)
+    return np.array([abs(turn[a:b].sum()) for a, b in zip(edges[:-1], edges[1:]) if sign[a] != 0]) * 180 / math.pi
+
+
+def test_hairpin_circuits_turn_back_and_stay_simple_and_limited():
+    """Without fingers, 30 circuits of the race preset's shape have no corner over 150 degrees;
+    with hairpin_probability 0.1 several do, and the circuits still keep the radius limit and
+    never cross themselves. Probability 0 draws the very circuit of the plain generator."""
+    shape = dict(min_radius_m=8.0, n_anchors=(10, 18), handle_fraction=(0.05, 0.45), length_m=(2000.0, 6000.0))
+    plain = [bezier_circuit(np.random.default_rng([0, i]), **shape) for i in range(30)]
+    fingers = [bezier_circuit(np.random.default_rng([0, i]), hairpin_probability=0.1, **shape) for i in range(30)]
+    assert sum((turn_angles_deg(line) > 150).sum() for line in plain) == 0
+    assert sum((turn_angles_deg(line) > 150).sum() for line in fingers) >= 5
+    for line in fingers:
+        assert menger_curvature(line.xy, True).max() <= 1 / 8.0 * 1.02
+        assert not segments_cross(line.xy, line.xy, True, True, True)
+    np.testing.assert_array_equal(bezier_circuit(np.random.default_rng([0, 3]), hairpin_probability=0.0, **shape).xy,
+                                  plain[3].xy)
 
 
 def test_bad_arguments_raise_errors_that_name_them():
