@@ -63,6 +63,16 @@ def test_default_is_ppo_on_race():
     assert cfg.human._target_ is None and cfg.logger._target_.endswith("MCAPLogger")
 
 
+def test_race_training_car_has_abs_and_the_paper_presets_drive_the_paper_car():
+    """The default race env turns ABS on (the README's results); race_paper and race_td3 keep the
+    race paper's car, and the command line can turn it off."""
+    assert _compose([]).env.vehicle_params.abs_on == 1.0
+    assert list(_compose([]).env.circuit_width_m) == [7.0, 15.0]
+    for overrides in (["+experiment=race_paper"], ["+experiment=race_td3"], ["env.vehicle_params.abs_on=0.0"]):
+        assert _compose(overrides).env.vehicle_params.abs_on == 0.0, overrides
+    assert list(_compose(["+experiment=race_td3"]).env.circuit_width_m) == [10.0, 15.0]
+
+
 @pytest.mark.parametrize("algo", OPTIONS["algo"])
 @pytest.mark.parametrize("env", OPTIONS["env"])
 def test_algo_x_env_builds(algo, env, tmp_path):

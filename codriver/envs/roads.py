@@ -277,7 +277,8 @@ def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width
     ``min_radius_m`` or non-adjacent parts of the track come closer than its width plus
     ``margin_m``; after ``max_tries`` rejections a RuntimeError is raised. The total track width is
     drawn from ``width_m`` (split equally left and right); the direction (clockwise or not) is
-    random. The circuit is centred on its vertex mean.
+    random. The circuit is centred on its vertex mean. With ``hairpin_probability`` > 0 anchors
+    become hairpin fingers (``add_hairpins``, ``hairpin_depth`` and ``hairpin_gap`` in loop units).
     """
     target_m = _uniform(rng, length_m, "length_m")
     half_w = 0.5 * _uniform(rng, width_m, "width_m")
@@ -293,24 +294,22 @@ def bezier_circuit(rng: np.random.Generator, *, length_m=(1500.0, 4000.0), width
         angle = (np.arange(k) + rng.uniform(-0.35, 0.35, k)) * (2.0 * math.pi / k)
         radius = rng.uniform(0.45, 1.0, k)
         anchors = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        fixed_tangent = fixed_handle = np.full(k, np.nan)
         if hairpin_probability > 0.0:
             anchors, fixed_tangent, fixed_handle = add_hairpins(rng, anchors, hairpin_probability,
                                                                 hairpin_depth, hairpin_gap)
             k = len(anchors)
         if rng.random() < 0.5:
             anchors = anchors[::-1].copy()
-            if hairpin_probability > 0.0:
-                fixed_tangent, fixed_handle = fixed_tangent[::-1] + math.pi, fixed_handle[::-1].copy()
+            fixed_tangent, fixed_handle = fixed_tangent[::-1] + math.pi, fixed_handle[::-1]
         chord = np.roll(anchors, -1, axis=0) - np.roll(anchors, 1, axis=0)
         tangent = np.arctan2(chord[:, 1], chord[:, 0]) + rng.normal(0.0, 0.3, k)
-        if hairpin_probability > 0.0:
-            tangent = np.where(np.isnan(fixed_tangent), tangent, fixed_tangent)
+        tangent = np.where(np.isnan(fixed_tangent), tangent, fixed_tangent)
         seg = np.linalg.norm(np.roll(anchors, -1, axis=0) - anchors, axis=1)
         handle_out = rng.uniform(lo_h, hi_h, k) * seg
         handle_in = rng.uniform(lo_h, hi_h, k) * np.roll(seg, 1)
-        if hairpin_probability > 0.0:
-            handle_out = np.where(np.isnan(fixed_handle), handle_out, fixed_handle)
-            handle_in = np.where(np.isnan(fixed_handle), handle_in, fixed_handle)
+        handle_out = np.where(np.isnan(fixed_handle), handle_out, fixed_handle)
+        handle_in = np.where(np.isnan(fixed_handle), handle_in, fixed_handle)
         curves = aligned_control_points(anchors, tangent, handle_in, handle_out, closed=True)
         coarse = sample_bezier_path(*curves, closed=True, spacing_m=1e-2)
         scale = target_m / _cumulative_length(coarse, closed=True)[-1]
