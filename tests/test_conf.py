@@ -64,13 +64,15 @@ def test_default_is_ppo_on_race():
 
 
 def test_race_training_car_has_abs_and_the_paper_presets_drive_the_paper_car():
-    """The default race env turns ABS on (the README's results); race_paper and race_td3 keep the
-    race paper's car, and the command line can turn it off."""
-    assert _compose([]).env.vehicle_params.abs_on == 1.0
-    assert list(_compose([]).env.circuit_width_m) == [7.0, 15.0]
+    """The default race env (the README's results) turns ABS on and draws narrow circuits with
+    hairpins; race_paper and race_td3 keep the race paper's car, and the command line can turn it off."""
+    default = _compose([]).env
+    assert default.vehicle_params.abs_on == 1.0
+    assert list(default.circuit_width_m) == [7.0, 15.0] and default.circuit_hairpin_probability == 0.1
     for overrides in (["+experiment=race_paper"], ["+experiment=race_td3"], ["env.vehicle_params.abs_on=0.0"]):
         assert _compose(overrides).env.vehicle_params.abs_on == 0.0, overrides
-    assert list(_compose(["+experiment=race_td3"]).env.circuit_width_m) == [10.0, 15.0]
+    td3 = _compose(["+experiment=race_td3"]).env
+    assert list(td3.circuit_width_m) == [10.0, 15.0] and td3.circuit_hairpin_probability == 0.0
 
 
 @pytest.mark.parametrize("algo", OPTIONS["algo"])

@@ -18,8 +18,8 @@ defaults:
 
 seed: 0
 device: auto
-total_frames: 20_000_000  # about 14 minutes at 24 K frames/s (2 CPU cores); the learning rate decays over it
-max_wall_s: 900          # the default run is the 15-minute race experiment
+total_frames: 35_000_000  # about 26 minutes at 23 K frames/s (2 CPU cores); the learning rate decays over it
+max_wall_s: 1800         # the default run is the 30-minute race experiment
 torch_threads: null
 resume: null
 
