@@ -254,9 +254,9 @@ def add_hairpins(rng: np.random.Generator, anchors: np.ndarray, probability: flo
         travel = travel / np.linalg.norm(travel)
         leg = np.array([travel[1], -travel[0]]) * (1.0 if rng.random() < 0.5 else -1.0)
         radius, length = 0.5 * rng.uniform(*gap), rng.uniform(*depth)
-        tip = length - radius
-        out += [anchor - radius * travel, anchor - radius * travel + tip * leg,
-                anchor + radius * travel + tip * leg, anchor + radius * travel]
+        base_in, base_out = anchor - radius * travel, anchor + radius * travel
+        tip = (length - radius) * leg
+        out += [base_in, base_in + tip, base_out + tip, base_out]
         leg_rad = math.atan2(leg[1], leg[0])
         tangent += [leg_rad, leg_rad, leg_rad + math.pi, leg_rad + math.pi]
         handle += [np.nan, 4.0 / 3.0 * radius, 4.0 / 3.0 * radius, np.nan]

@@ -67,6 +67,11 @@ def first_episode_mask(rollout: TensorDictBase) -> torch.Tensor:
     return dones_before == 0
 
 
+def at_step(value: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+    """[B]: each slot's entry of ``value`` [B, T, 1] at its own time ``step`` [B]."""
+    return value.squeeze(-1).gather(-1, step[:, None]).squeeze(-1)
+
+
 def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
     """Per-episode metrics [B] of the first episode in every slot (see the module docstring)."""
     valid = first_episode_mask(rollout)
@@ -86,7 +91,7 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
             if value.ndim != 3 or value.shape[-1] != 1:
                 continue
             label = name if isinstance(name, str) else "/".join(name)
-            at_end = value.squeeze(-1).gather(-1, last[:, None]).squeeze(-1)
+            at_end = at_step(value, last)
             if label in CATEGORIES:
                 for code, category in enumerate(CATEGORIES[label]):
                     metrics[f"{label}_{category}"] = (at_end == code).float()
@@ -95,8 +100,7 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
     for event in RACE_EVENTS:
         term = rollout.get(reward_term(event), None)
         if term is not None:
-            at_end = term.squeeze(-1).gather(-1, last[:, None]).squeeze(-1)
-            metrics[f"ended_{event}"] = ((at_end != 0) & done.any(-1)).float()
+            metrics[f"ended_{event}"] = ((at_step(term, last) != 0) & done.any(-1)).float()
     if "laps" in metrics:
         metrics["lap_completed"] = (metrics["laps"] >= 1).float()
         if "lap_time" in metrics:
