@@ -8,7 +8,16 @@ Lane-change paper eqs. (1)-(4) and race paper eq. (11):
   (``loss_entropy = -c2 S``); optimise ``loss_objective + loss_critic + loss_entropy``;
 - eq. (4), the advantage by GAE(gamma, lambda), TorchRL's ``GAE`` estimator set in the constructor
   (run it on the ``[B, T]`` batch under ``no_grad`` before the minibatches, as TorchRL's scripts do;
-  ``forward`` falls back on it when the batch has no ``"advantage"``).
+  ``forward`` falls back on it when the batch has no ``"advantage"``). ``estimate_advantage`` gives the
+  same result on a collected trajectory batch with about half the critic evaluations.
+
+Entropy bonus: the TanhNormal actor's entropy has no closed form. ``entropy_estimate="sample"``
+(TorchRL's default) estimates the entropy of the squashed action, ``-log pi(a|s)`` at
+``samples_mc_entropy`` reparameterised samples; ``"gaussian"`` takes the closed-form entropy of the
+Gaussian before the tanh, ``sum_i log(sigma_i sqrt(2 pi e))``, which is what Stable-Baselines3's
+``ent_coef`` weights (its Gaussian actions are clipped, not squashed). The two differ by
+``E[sum_i log(1 - tanh(u_i)^2)]`` (<= 0): the sampled entropy also penalises actions pushed into
+the saturated ends of the box, the Gaussian one only rewards a wider pre-squash spread.
 
 Defaults: the race paper's Table A.3 (clip range 0.2, value clip range 0.2, entropy
 coefficient 0.01, value coefficient 0.5, discount 0.995) and, where A.3 is silent, the
@@ -23,11 +32,18 @@ new value to ``old +- clip_value`` with the old value read from ``"state_value"`
 
 from __future__ import annotations
 
+import torch
+from tensordict import TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
+from torch import distributions as d
 from torch import nn
+from torchrl.modules import TanhNormal
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
+from torchrl.objectives.value.functional import vec_generalized_advantage_estimate
 
 from codriver.losses.params import trainable_parameters
+
+ENTROPY_ESTIMATES = ("sample", "gaussian")
 
 
 class PPOLoss(ClipPPOLoss):
@@ -49,6 +65,8 @@ class PPOLoss(ClipPPOLoss):
         loss_critic_type: distance of the value loss, ``"l2"`` as in SB3.
         gamma: discount (Table A.3).
         lmbda: GAE lambda, eq. (4) (Table A.5).
+        entropy_estimate: ``"sample"`` (Monte-Carlo entropy of the squashed action) or
+            ``"gaussian"`` (closed-form entropy before the tanh); see the module docstring.
         **torchrl_kwargs: the rest of ``ClipPPOLoss``'s arguments (``samples_mc_entropy``,
             ``separate_losses``, ``reduction``, ``log_explained_variance``, ...).
     """
@@ -66,6 +84,7 @@ class PPOLoss(ClipPPOLoss):
         loss_critic_type: str = "l2",
         gamma: float = 0.995,
         lmbda: float = 0.95,
+        entropy_estimate: str = "sample",
         **torchrl_kwargs,
     ) -> None:
         for name, value in (("gamma", gamma), ("lmbda", lmbda)):
@@ -77,6 +96,8 @@ class PPOLoss(ClipPPOLoss):
             raise ValueError(f"entropy_coeff and critic_coeff must be >= 0, got {entropy_coeff}, {critic_coeff}")
         if clip_value is not None and not clip_value > 0.0:
             raise ValueError(f"clip_value must be > 0 or None, got {clip_value}")
+        if entropy_estimate not in ENTROPY_ESTIMATES:
+            raise ValueError(f"entropy_estimate: unknown {entropy_estimate!r}; choose one of {ENTROPY_ESTIMATES}")
         if critic_network is None:
             raise ValueError("PPOLoss needs a critic_network (GAE and the value loss of eq. 2 use it)")
         super().__init__(
@@ -91,7 +112,51 @@ class PPOLoss(ClipPPOLoss):
             loss_critic_type=loss_critic_type,
             **torchrl_kwargs,
         )
+        self.entropy_estimate = entropy_estimate
         self.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
+
+    def _get_entropy(self, dist: d.Distribution, adv_shape: torch.Size) -> torch.Tensor:
+        if self.entropy_estimate == "gaussian" and isinstance(dist, TanhNormal):
+            return dist.base_dist.entropy().unsqueeze(-1)  # Independent(Normal): summed over the action
+        return super()._get_entropy(dist, adv_shape)
+
+    @torch.no_grad()
+    def estimate_advantage(self, batch: TensorDictBase) -> TensorDictBase:
+        """GAE (eq. 4) of a collected ``[*B, T]`` batch into ``"advantage"``, ``"value_target"`` and
+        ``"state_value"``, equal to ``value_estimator(batch)`` with half the critic evaluations.
+
+        Valid for trajectories as a collector writes them: where step t is not done, the next
+        observation of t is the observation of t + 1, so ``V(s_{t+1})`` is read from the values of
+        the observations; the critic runs on the next observation only at done steps (a
+        truncated step bootstraps from it) and at the last step of each trajectory.
+        """
+        estimator = self.value_estimator
+        keys = estimator.tensor_keys
+        critic = self.critic_network
+        time_dim = _time_dim(batch)
+        value = critic(batch.select(*critic.in_keys)).get(keys.value)
+        done = batch.get(("next", keys.done))
+        terminated = batch.get(("next", keys.terminated), done)
+        bootstrap = done.clone()
+        bootstrap.narrow(time_dim, batch.shape[time_dim] - 1, 1).fill_(True)
+        bootstrap = bootstrap.reshape(batch.shape)
+        next_value = value.roll(-1, time_dim)
+        next_obs = batch.get("next").select(*critic.in_keys)[bootstrap]
+        next_value[bootstrap] = critic(next_obs).get(keys.value)
+        advantage, value_target = vec_generalized_advantage_estimate(
+            estimator.gamma.to(value.device),
+            estimator.lmbda.to(value.device),
+            value,
+            next_value,
+            batch.get(("next", keys.reward)),
+            done=done,
+            terminated=terminated,
+            time_dim=time_dim,
+        )
+        batch.set(keys.value, value)
+        batch.set(keys.advantage, advantage)
+        batch.set(keys.value_target, value_target)
+        return batch
 
     @property
     def out_keys(self):
@@ -116,4 +181,10 @@ class PPOLoss(ClipPPOLoss):
         return groups
 
 
-__all__ = ["PPOLoss"]
+def _time_dim(batch: TensorDictBase) -> int:
+    """The dim named ``"time"`` (a collector's batch), else the last, as TorchRL's estimators."""
+    names = list(batch.names)
+    return names.index("time") if "time" in names else batch.ndim - 1
+
+
+__all__ = ["ENTROPY_ESTIMATES", "PPOLoss"]

@@ -55,6 +55,11 @@ def derived_seed(seed: int, *parts: int | str) -> int:
     return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused kernel (one kernel for all parameters, on the CPU and GPUs alike)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed % 2**32)
@@ -132,7 +137,7 @@ class Trainer(abc.ABC):
         missing = sorted(set(groups) - set(lrs))
         if missing:
             raise KeyError(f"no learning rate for the parameter group(s) {missing} of {type(loss).__name__}")
-        return {name: torch.optim.Adam(params, lr=lrs[name]) for name, params in groups.items()}
+        return {name: adam(params, lr=lrs[name]) for name, params in groups.items()}
 
     @abc.abstractmethod
     def build(self) -> None:

@@ -3,7 +3,9 @@
 Race paper Table A.3 / A.5 settings through ``conf/algo/ppo.yaml``; the learning rate decays
 linearly in collected frames from ``algo.lr`` to ``algo.lr_end`` (Stable-Baselines3's linear
 schedule ``[1: 2.5, 0: 0.5] * 1e-4`` of Table A.3). Advantages are computed once per batch with
-the critic of that moment, as Stable-Baselines3 does.
+the critic of that moment, as Stable-Baselines3 does (``PPOLoss.estimate_advantage``: the critic
+runs once per observation). An epoch is a random permutation of the flat batch cut into
+``len // minibatch_size`` disjoint minibatches (the remainder is left out of that epoch).
 """
 
 from __future__ import annotations
@@ -14,10 +16,16 @@ import torch
 from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
-from codriver.collectors.factory import replay_buffer
-from codriver.training.common import Trainer
+from codriver.training.common import Trainer, adam
 
 PPO_LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
+
+
+def minibatch_indices(frames: int, minibatch_size: int, device: torch.device | str = "cpu") -> torch.Tensor:
+    """One epoch's minibatches, ``[frames // minibatch_size, minibatch_size]`` indices into the flat
+    batch: a random permutation (torch's global generator), each frame in at most one minibatch."""
+    count = frames // minibatch_size
+    return torch.randperm(frames, device=device)[: count * minibatch_size].view(count, minibatch_size)
 
 
 def linear_lr(lr_start: float, lr_end: float, frames: int, total_frames: int) -> float:
@@ -45,8 +53,7 @@ class OnPolicyTrainer(Trainer):
         self.loss = instantiate(algo.loss)(
             actor_network=self.actor, critic_network=self.critic, gamma=algo.gamma, lmbda=algo.gae_lambda
         )
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=algo.lr)
-        self.minibatches = replay_buffer(fpb, algo.minibatch_size, self.device, without_replacement=True)
+        self.optimizer = adam(self.loss.parameters(), lr=algo.lr)
         keys = self.loss.tensor_keys  # what PPOLoss reads; the rest of a batch is not copied into minibatches
         self.minibatch_keys = sorted(
             {
@@ -83,19 +90,17 @@ class OnPolicyTrainer(Trainer):
         algo = self.cfg.algo
         lr = self.set_lr()
         metrics = self.prepare(batch)
-        with torch.no_grad():
-            self.loss.value_estimator(batch)
-        self.minibatches.empty()
-        self.minibatches.extend(batch.reshape(-1).select(*self.minibatch_keys))
+        self.loss.estimate_advantage(batch)
+        flat = batch.reshape(-1).select(*self.minibatch_keys)
         sums: dict[str, torch.Tensor] = {}
         count = 0
         for _ in range(algo.epochs):
-            for minibatch in self.minibatches:
-                out = self.loss(minibatch)
+            for index in minibatch_indices(flat.shape[0], algo.minibatch_size, flat.device):
+                out = self.loss(flat[index])
                 total = sum(out[k] for k in PPO_LOSS_TERMS if k in out.keys())
                 self.optimizer.zero_grad(set_to_none=True)
                 total.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), algo.max_grad_norm)
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), algo.max_grad_norm, foreach=True)
                 self.optimizer.step()
                 for key in (*PPO_LOSS_TERMS, "entropy", "clip_fraction", "kl_approx", "ESS"):
                     if key in out.keys():

@@ -255,3 +255,77 @@ def test_ppo_solves_a_one_step_bandit():
         greedy = actor(TensorDict({OBSERVATION: torch.zeros(1, 1)}, [1]))[ACTION]
     assert abs(greedy.item() - 0.6) < 0.05, greedy.item()
     assert math.isfinite(out["loss_critic"].item())
+
+
+class _CountingCritic(nn.Module):
+    """V(s) = w . s + b, counting the rows it evaluates."""
+
+    def __init__(self):
+        super().__init__()
+        self.linear = nn.Linear(OBS_DIM, 1)
+        self.rows = 0
+
+    def forward(self, observation):
+        self.rows += observation.shape[:-1].numel()
+        return self.linear(observation)
+
+
+def collected_trajectories(num_envs: int, steps: int, done_at, terminated_at) -> TensorDict:
+    """``[B, T]`` trajectories as a collector writes them: the observation of t + 1 is the next
+    observation of t unless t is done (then a fresh start); ``done_at`` lists (env, t) pairs, the
+    ones in ``terminated_at`` terminal, the others truncated."""
+    next_obs = torch.randn(num_envs, steps, OBS_DIM)
+    obs = torch.randn(num_envs, steps, OBS_DIM)
+    done = torch.zeros(num_envs, steps, 1, dtype=torch.bool)
+    terminated = torch.zeros_like(done)
+    for b, t in done_at:
+        done[b, t] = True
+        terminated[b, t] = (b, t) in terminated_at
+    for t in range(1, steps):
+        carry = ~done[:, t - 1]
+        obs[:, t] = torch.where(carry, next_obs[:, t - 1], obs[:, t])
+    return TensorDict(
+        {
+            OBSERVATION: obs,
+            NEXT: {OBSERVATION: next_obs, REWARD: torch.randn(num_envs, steps, 1), DONE: done, TERMINATED: terminated},
+        },
+        [num_envs, steps],
+        names=[None, "time"],
+    )
+
+
+def test_estimate_advantage_equals_gae_with_half_the_critic_rows():
+    """Terminal and truncated ends mid-trajectory: the same advantage, target and old value as
+    TorchRL's GAE (critic on every observation and next observation), the critic run on B T
+    observations plus the next observations of the done and the last steps only."""
+    torch.manual_seed(7)
+    counting = _CountingCritic()
+    loss = PPOLoss(make_tanh_actor(), ValueOperator(counting, in_keys=[OBSERVATION]), gamma=0.9, lmbda=0.8)
+    done_at = [(0, 2), (1, 4), (2, 1), (2, 5)]
+    batch = collected_trajectories(3, 8, done_at, terminated_at=[(0, 2), (2, 5)])
+    reference = batch.clone()
+    with torch.no_grad():
+        loss.value_estimator(reference)
+    counting.rows = 0
+    loss.estimate_advantage(batch)
+    assert counting.rows == 3 * 8 + len(done_at) + 3
+    for key in (ADVANTAGE, VALUE_TARGET, STATE_VALUE):
+        torch.testing.assert_close(batch[key], reference[key])
+
+
+def test_gaussian_entropy_is_the_pre_squash_closed_form():
+    """entropy_estimate="gaussian": S = sum_i log(sigma_i sqrt(2 pi e)), loss_entropy = -c2 mean S."""
+    torch.manual_seed(8)
+    actor = make_tanh_actor()
+    loss = PPOLoss(actor, make_critic(), entropy_estimate="gaussian", entropy_coeff=0.05)
+    batch = make_rollout()
+    out = loss(batch)
+    scale = actor(batch.select(OBSERVATION).clone())["scale"]
+    entropy = torch.log(scale * math.sqrt(2 * math.pi * math.e)).sum(-1)
+    torch.testing.assert_close(out["entropy"], entropy.mean().detach())
+    torch.testing.assert_close(out["loss_entropy"], -0.05 * entropy.mean())
+
+
+def test_unknown_entropy_estimate_is_named():
+    with pytest.raises(ValueError, match="entropy_estimate"):
+        PPOLoss(make_tanh_actor(), make_critic(), entropy_estimate="analytic")
