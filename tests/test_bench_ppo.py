@@ -80,8 +80,10 @@ def test_tiny_run_reports_both_sides(tmp_path, monkeypatch):
             "4",
             "--steps",
             "8",
-            "--iterations",
+            "--rounds",
             "2",
+            "--slice-s",
+            "0.01",
             "--threads",
             "1",
             "--json",
@@ -92,11 +94,16 @@ def test_tiny_run_reports_both_sides(tmp_path, monkeypatch):
     report = json.loads(out.read_text())
     case = report["cases"]["4"]
     assert case["frames_per_iteration"] == 32 and case["minibatch_size"] == 8
+    rates = {}
     for side in ("codriver", "sb3"):
         r = case[side]
-        assert len(r["collect_s"]) == len(r["update_s"]) == 2
-        seconds = sum(r["collect_s"]) + sum(r["update_s"])
-        assert r["fps"] == pytest.approx(64 / seconds, abs=0.051)  # rounded to 0.1
+        assert len(r["collect_s"]) == len(r["update_s"]) == len(r["gae_s"]) == 2  # one iteration per slice
+        rates[side] = [32 / (c + u) for c, u in zip(r["collect_s"], r["update_s"])]
+        assert r["slices"]["slice_rates"] == pytest.approx(rates[side], rel=0.05)  # slice wall time >= iteration
         assert 0 < sum(r["torch_env_s"]) <= sum(r["env_s"]) < sum(r["collect_s"])
-    assert case["ratio"] == pytest.approx(case["codriver"]["fps"] / case["sb3"]["fps"], rel=0.01)
+        assert 0 < sum(r["optimizer_s"]) < sum(r["update_s"])
+    assert 0 < sum(case["codriver"]["gae_s"]) < sum(case["codriver"]["update_s"])  # GAE is in codriver's update
+    assert 0 < sum(case["sb3"]["gae_s"]) < sum(case["sb3"]["collect_s"])  # and in SB3's collection
+    ratios = [a / b for a, b in zip(case["codriver"]["slices"]["slice_rates"], case["sb3"]["slices"]["slice_rates"])]
+    assert case["ratio"] == pytest.approx(sorted(ratios)[0] / 2 + sorted(ratios)[1] / 2, abs=0.006)
     assert calls == [], "the benchmark times the loop without evaluations"

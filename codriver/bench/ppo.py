@@ -1,7 +1,7 @@
 """codriver-bench ppo: PPO frames per second, collection and updates together, of codriver-train's
 on-policy loop against Stable-Baselines3 PPO on the same batched env, in the same run.
 
-    codriver-bench ppo                                  # B = 256, T = 32, 5 timed iterations each
+    codriver-bench ppo                                  # B = 256, T = 32, 5 interleaved rounds
     codriver-bench ppo --num-envs 64,256 --json ppo.json
     codriver-bench ppo --compile network=lane_change    # Hydra overrides reach both sides
 
@@ -21,18 +21,23 @@ Both sides read one composed ``conf/train.yaml`` (``collector.num_envs`` = B,
   vf=network.critic), activation, orthogonal init and initial log-std from ``network``.
 
 Differences that remain: codriver's actor is a tanh-squashed Gaussian (SB3's PPO offers only an
-unsquashed Gaussian with clipped actions), codriver's GAE evaluates the critic on every next
-observation (SB3 only on time-limit ends), and codriver normalises observations with a frozen
-``ObservationNorm`` (SB3 gets raw observations, which is cheaper for SB3).
+unsquashed Gaussian with clipped actions), codriver's critic runs in the update (once per
+observation, plus the next observations of done and last steps; SB3's runs at every collection
+step), and codriver normalises observations with a frozen ``ObservationNorm`` (SB3 gets raw
+observations, which is cheaper for SB3).
 
-Each side runs ``--warmup`` iterations (collector construction, compilation, allocator warm-up)
-and then ``--iterations`` timed ones; frames/s = timed frames / timed seconds. Per iteration the
-time splits into the env (``step_and_maybe_reset`` of the torch env; for SB3 also the adapter's
-NumPy conversion), the rest of the collection (policy, collector or rollout buffer, GAE for
-SB3) and the update (GAE for codriver, the epochs of minibatches). Both sides use ``--threads``
+Each side runs ``--warmup`` untimed iterations (collector construction, compilation, allocator
+warm-up); then ``--rounds`` rounds each run both sides for ``--slice-s`` seconds (at least one
+iteration), in alternating order (``codriver.bench.interleave``), so a load that other processes
+put on the machine falls on both alike. A side's frames/s is its median slice rate, the ratio the
+median over rounds of the per-round ratios. Per iteration the time splits into the env
+(``step_and_maybe_reset`` of the torch env; for SB3 also the adapter's NumPy conversion), the rest
+of the collection (policy, collector or rollout buffer, GAE for SB3) and the update (GAE for
+codriver, the epochs of minibatches); ``gae`` and ``optimizer_step`` report those two wherever the
+side spends them. Both sides use ``--threads``
 torch threads; where other processes share the cores, take ``--threads 1`` (two spinning OpenMP
 threads on a shared 2-core machine slowed both sides several-fold and unevenly). The printed
-"foreign cores" is the load other processes put on the machine while a side ran.
+"foreign cores" is the median load other processes put on the machine during a side's slices.
 ``--json FILE`` writes every figure.
 """
 
@@ -51,7 +56,7 @@ from hydra import compose, initialize_config_module
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from codriver.bench.load import LoadMeter
+from codriver.bench.interleave import Slice, interleave, median_ratio, side_summary
 from codriver.config import register
 from codriver.networks import ACTIVATIONS
 
@@ -156,29 +161,32 @@ class CallTimer:
 
 @dataclass
 class SideResult:
-    """Per timed iteration: seconds of collection (with its env share) and of the update."""
+    """Per timed iteration: seconds of collection (with its env share) and of the update, and the
+    seconds of GAE and of the optimiser steps wherever the side spends them."""
 
     frames_per_iteration: int
     collect_s: list[float] = field(default_factory=list)
     env_s: list[float] = field(default_factory=list)
     torch_env_s: list[float] = field(default_factory=list)
     update_s: list[float] = field(default_factory=list)
+    gae_s: list[float] = field(default_factory=list)
+    optimizer_s: list[float] = field(default_factory=list)
     setup_s: float = 0.0
     warmup_s: float = 0.0
-    foreign_cores: float = float("nan")
 
-    def add(self, collect_s: float, env_s: float, torch_env_s: float, update_s: float) -> None:
+    def add(
+        self, collect_s: float, env_s: float, torch_env_s: float, update_s: float, gae_s: float, optimizer_s: float
+    ) -> None:
         self.collect_s.append(collect_s)
         self.env_s.append(env_s)
         self.torch_env_s.append(torch_env_s)
         self.update_s.append(update_s)
-
-    @property
-    def fps(self) -> float:
-        return self.frames_per_iteration * len(self.collect_s) / (sum(self.collect_s) + sum(self.update_s))
+        self.gae_s.append(gae_s)
+        self.optimizer_s.append(optimizer_s)
 
     def breakdown_ms(self) -> dict[str, float]:
-        """Mean milliseconds per iteration of each part."""
+        """Mean milliseconds per iteration of each part (``gae`` and ``optimizer_step`` lie inside
+        ``update`` for codriver; SB3's GAE lies inside ``policy_and_collection``)."""
         n = len(self.collect_s)
         env, torch_env = sum(self.env_s) / n, sum(self.torch_env_s) / n
         collect, update = sum(self.collect_s) / n, sum(self.update_s) / n
@@ -188,95 +196,127 @@ class SideResult:
             "policy_and_collection": 1e3 * (collect - env),
             "update": 1e3 * update,
             "total": 1e3 * (collect + update),
+            "gae": 1e3 * sum(self.gae_s) / n,
+            "optimizer_step": 1e3 * sum(self.optimizer_s) / n,
         }
 
-    def summary(self) -> dict:
+    def summary(self, slices: list[Slice], side: str) -> dict:
+        interleaved = side_summary(slices, side)
         return {
-            "fps": round(self.fps, 1),
+            "fps": interleaved["median_rate"],
             "ms_per_iteration": {k: round(v, 1) for k, v in self.breakdown_ms().items()},
+            "foreign_cores": interleaved["median_foreign_cores"],
+            "slices": interleaved,
             **asdict(self),
         }
 
 
-def bench_codriver(cfg: DictConfig, warmup: int) -> SideResult:
-    """codriver's on-policy loop: ``Trainer.batches()`` and ``Trainer.update`` (as ``Trainer.run``)."""
-    from codriver.training import trainer_class
+class _Side:
+    """One side of the benchmark: ``__call__`` runs one iteration, records it in ``result`` and
+    returns its frames."""
 
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as run_dir:
-        trainer = trainer_class(cfg.algo.family)(cfg, run_dir)
-        env_timer = CallTimer(trainer.env, "step_and_maybe_reset")
-        result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
-        load = LoadMeter()
-        if warmup == 0:
-            load.__enter__()
-        t_prev = time.perf_counter()
-        for k, batch in enumerate(trainer.batches()):
-            t_batch = time.perf_counter()
-            trainer.update(batch)
-            trainer.episode_stats(batch)
-            t_done = time.perf_counter()
-            env_s = env_timer.take()
-            if k < warmup:
-                result.warmup_s += t_done - t_prev
-                if k == warmup - 1:
-                    load.__enter__()  # the timed window starts
-            else:
-                result.add(t_batch - t_prev, env_s, env_s, t_done - t_batch)
-            t_prev = time.perf_counter()
-        load.__exit__(None, None, None)
-        result.foreign_cores = round(load.foreign_cores, 2)
-    return result
+    result: SideResult
+
+    def warmup(self) -> None:
+        """One untimed iteration (collector construction, compilation, allocator warm-up)."""
+        t0 = time.perf_counter()
+        self()
+        for name in ("collect_s", "env_s", "torch_env_s", "update_s", "gae_s", "optimizer_s"):
+            getattr(self.result, name).pop()
+        self.result.warmup_s += time.perf_counter() - t0
 
 
-def bench_sb3(cfg: DictConfig, warmup: int, iterations: int) -> SideResult:
-    """SB3 ``PPO.learn`` on the same env through ``DrivingVectorEnv`` and ``SB3VecEnv``."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.logger import Logger
-    from stable_baselines3.common.vec_env import VecMonitor
+class CodriverSide(_Side):
+    """codriver's on-policy loop, one iteration per call: ``Trainer.batches()`` and ``Trainer.update``
+    (as ``Trainer.run``, without its evaluations and checkpoints)."""
 
-    from codriver.envs.gym import DrivingVectorEnv
-    from codriver.envs.sb3 import SB3VecEnv
+    def __init__(self, cfg: DictConfig, run_dir: str):
+        from codriver.training import trainer_class
 
-    t0 = time.perf_counter()
-    env = instantiate(cfg.env)
-    torch_env_timer = CallTimer(env, "step_and_maybe_reset")
-    adapter = SB3VecEnv(DrivingVectorEnv(env))
-    adapter_timer = CallTimer(adapter, "step_wait")
-    model = PPO(
-        "MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0, **sb3_ppo_kwargs(cfg)
-    )
-    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes an SB3-<time> folder in the temp dir
-    result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
-    marks: list[tuple[float, float, float, float]] = []  # rollout start, rollout end, env s, torch env s
-    load = LoadMeter()
+        t0 = time.perf_counter()
+        self.trainer = trainer_class(cfg.algo.family)(cfg, run_dir)
+        self.env_timer = CallTimer(self.trainer.env, "step_and_maybe_reset")
+        self.gae_timer = CallTimer(self.trainer.loss, "estimate_advantage")
+        self.optimizer_timer = CallTimer(self.trainer.optimizer, "step")
+        self.batches = self.trainer.batches()
+        self.result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
 
-    class Marks(BaseCallback):
-        def _on_rollout_start(self) -> None:
-            if len(marks) == warmup:
-                load.__enter__()
-            marks.append((time.perf_counter(), 0.0, 0.0, 0.0))
+    def __call__(self) -> int:
+        t0 = time.perf_counter()
+        batch = next(self.batches)
+        t_batch = time.perf_counter()
+        self.trainer.update(batch)
+        self.trainer.episode_stats(batch)
+        t_done = time.perf_counter()
+        env_s = self.env_timer.take()
+        self.result.add(
+            t_batch - t0, env_s, env_s, t_done - t_batch, self.gae_timer.take(), self.optimizer_timer.take()
+        )
+        return self.result.frames_per_iteration
 
-        def _on_rollout_end(self) -> None:
-            start = marks[-1][0]
-            marks[-1] = (start, time.perf_counter(), adapter_timer.take(), torch_env_timer.take())
+    def close(self) -> None:
+        self.batches.close()
 
-        def _on_step(self) -> bool:
-            return True
 
-    t_learn = time.perf_counter()
-    model.learn(total_timesteps=(warmup + iterations) * result.frames_per_iteration, callback=Marks())
-    t_end = time.perf_counter()
-    load.__exit__(None, None, None)
-    starts = [m[0] for m in marks[1:]] + [t_end]
-    for k, ((start, end, env_s, torch_env_s), next_start) in enumerate(zip(marks, starts)):
-        if k < warmup:
-            result.warmup_s += next_start - (t_learn if k == 0 else start)
-        else:
-            result.add(end - start, env_s, torch_env_s, next_start - end)
-    result.foreign_cores = round(load.foreign_cores, 2)
-    return result
+class SB3Side(_Side):
+    """SB3 ``PPO`` on the same env through ``DrivingVectorEnv`` and ``SB3VecEnv``, one rollout and
+    one ``train()`` per call (``learn(n_steps x B, reset_num_timesteps=False)``)."""
+
+    def __init__(self, cfg: DictConfig):
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.logger import Logger
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from codriver.envs.gym import DrivingVectorEnv
+        from codriver.envs.sb3 import SB3VecEnv
+
+        t0 = time.perf_counter()
+        env = instantiate(cfg.env)
+        self.torch_env_timer = CallTimer(env, "step_and_maybe_reset")
+        adapter = SB3VecEnv(DrivingVectorEnv(env))
+        self.adapter_timer = CallTimer(adapter, "step_wait")
+        self.model = PPO(
+            "MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0, **sb3_ppo_kwargs(cfg)
+        )
+        self.model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a folder in the temp dir
+        self.gae_timer = CallTimer(self.model.rollout_buffer, "compute_returns_and_advantage")
+        self.optimizer_timer = CallTimer(self.model.policy.optimizer, "step")
+        self.result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
+        self.marks: list[float] = []
+        marks = self.marks
+
+        class Marks(BaseCallback):
+            def _on_rollout_start(self) -> None:
+                marks[:] = [time.perf_counter()]
+
+            def _on_rollout_end(self) -> None:
+                marks.append(time.perf_counter())
+
+            def _on_step(self) -> bool:
+                return True
+
+        self.callback = Marks()
+
+    def __call__(self) -> int:
+        frames = self.result.frames_per_iteration
+        t0 = time.perf_counter()
+        self.model.learn(total_timesteps=frames, callback=self.callback, reset_num_timesteps=False)
+        t_end = time.perf_counter()
+        start, end = self.marks
+        gae_s = self.gae_timer.take()  # at the rollout's end, before _on_rollout_end
+        self.result.add(
+            end - t0,
+            self.adapter_timer.take(),
+            self.torch_env_timer.take(),
+            t_end - end,
+            gae_s,
+            self.optimizer_timer.take(),
+        )
+        return frames
+
+    def close(self) -> None:
+        self.model.env.close()
 
 
 def run_ppo_bench(args) -> dict:
@@ -292,27 +332,36 @@ def run_ppo_bench(args) -> dict:
         "device": args.device,
         "compile": args.compile,
         "steps_per_env": args.steps,
-        "iterations": args.iterations,
+        "rounds": args.rounds,
+        "slice_s": args.slice_s,
         "warmup": args.warmup,
         "overrides": args.overrides,
         "cases": {},
     }
     for num_envs in args.num_envs:
-        frames = (args.warmup + args.iterations) * num_envs * args.steps
         cfg = train_config(
             num_envs,
             args.steps,
-            frames,
+            COLLECTOR_FRAMES,
             compile_env=args.compile,
             device=args.device,
             minibatch_size=args.minibatch_size,
             epochs=args.epochs,
             overrides=args.overrides,
         )
-        ours = bench_codriver(cfg, args.warmup)
-        print(_line("codriver", num_envs, ours), flush=True)
-        peer = bench_sb3(cfg, args.warmup, args.iterations)
-        print(_line("sb3", num_envs, peer), flush=True)
+        with tempfile.TemporaryDirectory() as run_dir:
+            sides = {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)}
+            try:
+                for side in sides.values():
+                    for _ in range(args.warmup):
+                        side.warmup()
+                slices = interleave(sides, args.rounds, args.slice_s)
+            finally:
+                for side in sides.values():
+                    side.close()
+        summaries = {name: side.result.summary(slices, name) for name, side in sides.items()}
+        for name in sides:
+            print(_line(name, num_envs, summaries[name], sides[name].result), flush=True)
         report["cases"][str(num_envs)] = {
             "num_envs": num_envs,
             "frames_per_iteration": num_envs * args.steps,
@@ -323,21 +372,26 @@ def run_ppo_bench(args) -> dict:
                 "critic": list(cfg.network.critic),
                 "activation": cfg.network.activation,
             },
-            "codriver": ours.summary(),
-            "sb3": peer.summary(),
-            "ratio": round(ours.fps / peer.fps, 2),
+            **summaries,
+            "ratio": round(median_ratio(slices, "codriver", "sb3"), 2),
         }
     print_table(report)
     return report
 
 
-def _line(side: str, num_envs: int, r: SideResult) -> str:
+COLLECTOR_FRAMES = 10**12
+"""``total_frames`` of the benchmarked config: the interleaved rounds, not the collector, end the run
+(it enters only the learning-rate decay, which then stays near ``algo.lr``)."""
+
+
+def _line(side: str, num_envs: int, summary: dict, r: SideResult) -> str:
     ms = r.breakdown_ms()
     return (
-        f"B={num_envs:>5} {side:>8}: {r.fps:>9.0f} frames/s; per iteration {ms['total']:.0f} ms = env "
-        f"{ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection {ms['policy_and_collection']:.0f} + "
-        f"update {ms['update']:.0f}; setup {r.setup_s:.1f} s, warm-up {r.warmup_s:.1f} s; "
-        f"foreign load {r.foreign_cores} cores"
+        f"B={num_envs:>5} {side:>8}: {summary['fps']:>9.0f} frames/s (median slice); per iteration "
+        f"{ms['total']:.0f} ms = env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection "
+        f"{ms['policy_and_collection']:.0f} + update {ms['update']:.0f} (GAE {ms['gae']:.0f}, optimiser "
+        f"{ms['optimizer_step']:.0f}); setup {r.setup_s:.1f} s, warm-up {r.warmup_s:.1f} s; "
+        f"foreign load {summary['foreign_cores']} cores"
     )
 
 
@@ -352,7 +406,7 @@ def print_table(report: dict) -> None:
             f"{case['num_envs']:>5} {report['steps_per_env']:>3} {case['minibatch_size']:>9} {case['epochs']:>6} | "
             f"{case['codriver']['fps']:>17,.0f} | {case['sb3']['fps']:>12,.0f} | {case['ratio']:>6.2f}"
         )
-    parts = ("torch_env", "env_adapter", "policy_and_collection", "update", "total")
+    parts = ("torch_env", "env_adapter", "policy_and_collection", "update", "gae", "optimizer_step", "total")
     head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>21}" for p in parts) + " | foreign cores"
     print("\nms per iteration\n" + head + "\n" + "-" * len(head))
     for case in report["cases"].values():
@@ -365,7 +419,8 @@ def print_table(report: dict) -> None:
             )
     print(
         f"threads={report['threads']} device={report['device']} compile={report['compile']} (both sides step "
-        f"the same env); ratio = codriver frames/s / SB3 frames/s"
+        f"the same env); ratio = median over {report['rounds']} interleaved rounds of codriver frames/s / SB3 "
+        f"frames/s"
     )
 
 
@@ -394,7 +449,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``codriver-bench ppo`` (also used by ``codriver.bench``'s dispatcher)."""
     parser.add_argument("--num-envs", type=_num_envs, default=[256], help="B, comma-separated for several cases")
     parser.add_argument("--steps", type=_positive, default=32, help="T: steps per env per rollout")
-    parser.add_argument("--iterations", type=_positive, default=5, help="timed iterations per side")
+    parser.add_argument("--rounds", type=_positive, default=5, help="interleaved rounds (one slice per side each)")
+    parser.add_argument(
+        "--slice-s", type=float, default=2.0, help="seconds per slice (at least one iteration per slice)"
+    )
     parser.add_argument("--warmup", type=_non_negative, default=1, help="untimed iterations first")
     parser.add_argument(
         "--minibatch-size",
