@@ -1,5 +1,6 @@
 """Off-policy loop (TD3 family): replay buffer on the env's device, initial random frames, a fixed
-number of updates per collected batch, delayed actor, soft target updates.
+number of updates per collected batch (their minibatches drawn in one sample), delayed actor,
+soft target updates.
 
 One loop serves TD3, Hug-DRL, IA-RL and HI-RL (Hug-DRL): the loss (``algo.loss``)
 decides how the actor uses the human action, ``HumanGuidance`` (collectors/guidance.py) writes
@@ -79,7 +80,7 @@ class OffPolicyTrainer(Trainer):
         self.noise = explore[-1]
         self.warmup = UniformWarmup(explore, self.action_spec)
         self._policy = self.warmup if self.human is None else self.guided(self.warmup)
-        self.buffer = replay_buffer(algo.buffer_size, algo.batch_size, self.device)
+        self.buffer = replay_buffer(algo.buffer_size, algo.updates_per_batch * algo.batch_size, self.device)
         self.value_updates = 0
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
@@ -130,8 +131,7 @@ class OffPolicyTrainer(Trainer):
             return metrics
         sums: dict[str, torch.Tensor] = {}
         actor_updates = 0
-        for _ in range(algo.updates_per_batch):
-            sample = self.buffer.sample()
+        for sample in self.minibatches():
             loss_q, _ = self.loss.value_loss(sample)
             self._step("loss_qvalue", loss_q)
             self.value_updates += 1
@@ -150,6 +150,13 @@ class OffPolicyTrainer(Trainer):
             metrics[key] = float(value) / n
         return metrics
 
+    def minibatches(self) -> TensorDictBase:
+        """This batch's ``updates_per_batch`` replay minibatches ``[U, batch_size]``, drawn in one
+        ``sample`` call: uniform with replacement, as U calls would draw them (the buffer does not
+        change between the updates of one batch)."""
+        algo = self.cfg.algo
+        return self.buffer.sample().reshape(algo.updates_per_batch, algo.batch_size)
+
     def _restart_env(self) -> None:
         super()._restart_env()
         if self.penalty is not None:  # the next batch starts new episodes: nothing carries over
@@ -160,5 +167,5 @@ class OffPolicyTrainer(Trainer):
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if self.cfg.algo.max_grad_norm is not None:
-            torch.nn.utils.clip_grad_norm_(self.loss.param_groups()[group], self.cfg.algo.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(self.loss.param_groups()[group], self.cfg.algo.max_grad_norm, foreach=True)
         opt.step()

@@ -8,13 +8,13 @@ from hydra import compose, initialize_config_module
 from omegaconf import open_dict
 
 from codriver.config import register
-from codriver.keys import DONE, EPISODE, NEXT, TERMINATED
+from codriver.keys import DONE, EPISODE, NEXT, OBSERVATION, TERMINATED
 from codriver.training import trainer_class
 
 register()
 
 
-def _trainer(tmp_path, algo: str):
+def _trainer(tmp_path, algo: str, *overrides: str):
     with initialize_config_module("codriver.conf", version_base="1.3"):
         cfg = compose(
             "train",
@@ -25,6 +25,7 @@ def _trainer(tmp_path, algo: str):
                 "logger=none",
                 "eval.episodes=1",
                 "algo.batch_size=4",
+                *overrides,
             ],
         )
     with open_dict(cfg):
@@ -56,3 +57,15 @@ def test_learning_episode_counts_completed_training_episodes(tmp_path):
     trainer.update(_batch(trainer, second, episode_entry=0))
     assert int(trainer.loss.learning_episode) == 3 + n
     assert int(trainer.modules_state()["loss"]["learning_episode"]) == 3 + n
+
+
+def test_one_sample_call_gives_every_update_its_own_replay_minibatch(tmp_path):
+    trainer = _trainer(tmp_path, "td3", "algo.updates_per_batch=5")
+    n = trainer.env.batch_size[0]
+    trainer.buffer.extend(_batch(trainer, torch.zeros(n, 8, dtype=torch.bool), 0).reshape(-1))
+    minibatches = trainer.minibatches()
+    assert minibatches.batch_size == torch.Size([5, 4])
+    index = minibatches.get("index")
+    assert int(index.min()) >= 0 and int(index.max()) < len(trainer.buffer) == 8 * n
+    stored = trainer.buffer.storage[index.reshape(-1)]
+    torch.testing.assert_close(minibatches.get(OBSERVATION).reshape(20, -1), stored.get(OBSERVATION))
