@@ -319,6 +319,9 @@ class EvaluateSchema:
     training bank) when no track is given; ``env_overrides`` reach any other scenario field.
     The first ``video_episodes`` episodes are filmed (bird's-eye, ``video_size_px`` square, every
     ``video_stride``-th step) into ``episode_<i>.gif`` and ``video.mcap``; 0 films none.
+    ``analysis`` (race) analyses the first episode on each circuit against the car's reference lap
+    (``codriver.eval.lap_analysis``): ``lap_analysis_<circuit>.png``, ``lap_analysis.md``,
+    ``lap_analysis.json``, ``lap_analysis.mcap`` and its Foxglove layout.
     """
 
     checkpoint: str = MISSING
@@ -335,6 +338,7 @@ class EvaluateSchema:
     video_episodes: int = 1
     video_stride: int = 2
     video_size_px: int = 256
+    analysis: bool = False
     out: Optional[str] = None
 
 

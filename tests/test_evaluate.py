@@ -417,3 +417,34 @@ def test_the_eval_cli_resolves_the_packaged_policy_by_name(tmp_path, monkeypatch
     summary = json.loads((tmp_path / "eval" / f"{shipped.stem}_sprint" / "summary.json").read_text())
     assert summary["checkpoint"] == "pretrained" and summary["frames"] == load_policy_file(shipped)["frames"]
     assert all(math.isfinite(r) for r in summary["per_episode"]["return"])
+
+
+def test_analysis_writes_the_lap_figures_tables_and_foxglove_panels(trained_run, circle_csv, tmp_path, capsys):
+    jsonschema = pytest.importorskip("jsonschema", reason="the test extra validates the Foxglove messages")
+    from codriver.eval.lap_panels import LAP_SAMPLE_SCHEMA, LAP_TOPIC, LINES_TOPIC
+    from codriver.logger.foxglove_schemas import SCENE_UPDATE, schema
+
+    out = tmp_path / "eval"
+    argv = [f"checkpoint={trained_run}", "env=race", f"track={circle_csv}", "episodes=2", "max_steps=60"]
+    main([*argv, "which=last", "scenes=0", "video_episodes=0", "analysis=true", f"out={out}"])
+    assert (out / "lap_analysis_circle.png").stat().st_size > 20_000
+    (analysis,) = json.loads((out / "lap_analysis.json").read_text())  # both episodes drive the one circle
+    summary = json.loads((out / "summary.json").read_text())
+    assert analysis["episode"] == 0
+    assert analysis["reference_lap_time_s"] == pytest.approx(summary["reference_lap_time_s"], rel=1e-5)
+    assert analysis["length_m"] == pytest.approx(2 * math.pi * RADIUS_M, rel=0.01)
+    assert [row["sector"] for row in analysis["sectors"]] == [1, 2, 3]
+    assert "| sector | time | reference | loss |" in (out / "lap_analysis.md").read_text()
+    assert "| sector | time | reference | loss |" in capsys.readouterr().out
+    samples = read_messages(out / "lap_analysis.mcap", LAP_TOPIC)
+    assert len(samples) == summary["per_episode"]["length"][0]
+    for _, sample in samples:
+        jsonschema.validate(sample, json.loads(LAP_SAMPLE_SCHEMA))
+    for _, update in read_messages(out / "lap_analysis.mcap", LINES_TOPIC):
+        jsonschema.validate(update, schema(SCENE_UPDATE))
+    layout = json.loads((out / "lap_analysis.layout.json").read_text())
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(layout["configById"])

@@ -4,7 +4,8 @@
 #   codriver-eval checkpoint=pretrained track=sprint   # the policy shipped in codriver/pretrained
 #   codriver-eval --help                               # every key, the summarize and recover subcommands
 # Writes <out> (default <run dir>/eval/<track or road set>_<which>/): summary.json, summary.md,
-# episodes.png, episodes.mcap (Foxglove scenes), episode_<i>.gif and video.mcap (video_episodes=0: none).
+# episodes.png, episodes.mcap (Foxglove scenes), episode_<i>.gif and video.mcap (video_episodes=0: none);
+# analysis=true adds the lap analysis (lap_analysis_<circuit>.png, .md, .json, .mcap).
 defaults:
   - evaluate_schema
   - env: null          # env=<scenario> names the scenario; its fields come from the run
@@ -47,6 +48,8 @@ hydra:
         video_episodes=1         episodes filmed into episode_<i>.gif and video.mcap (0: no video)
         video_stride=2           film every <n>th step
         video_size_px=256        side of the square video frames, pixels
+        analysis=false           race: lap analysis of the first episode per circuit against the car's
+                                 reference lap (lap_analysis_<circuit>.png, .md, .json, .mcap + Foxglove layout)
         out=null                 output dir; default <run dir>/eval/<track or roads>_<which>,
                                  for a .pt policy ./eval/<file stem>_<track or roads>
 
@@ -57,6 +60,7 @@ hydra:
       Examples:
         ${hydra.help.app_name} checkpoint=pretrained track=sprint
         ${hydra.help.app_name} checkpoint=outputs/<date>/<run> track=club episodes=4
+        ${hydra.help.app_name} checkpoint=pretrained track=<track CSV> episodes=1 analysis=true
         ${hydra.help.app_name} checkpoint=outputs/<date>/<run> which=last heldout=false
         ${hydra.help.app_name} checkpoint=outputs/<date>/<run> env=race env.lidar_range_m=200
         ${hydra.help.app_name} summarize multirun/<date>/<time> metric=eval/laps

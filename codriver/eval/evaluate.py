@@ -24,7 +24,10 @@ writes into ``out`` (default ``<run dir>/eval/<track or road set>_<which>/``, fo
 - ``episodes.mcap``: the first ``scenes`` episodes as Foxglove scenes;
 - ``episode_<i>.gif`` and ``video.mcap``: bird's-eye videos of the first ``video_episodes``
   episodes (every ``video_stride``-th step; ``/eval/camera`` CompressedImage PNGs, on the scene
-  file's timeline).
+  file's timeline);
+- with ``analysis=true`` (race): the lap analysis of the first episode on each circuit against
+  the car's reference lap, ``lap_analysis_<circuit>.png``, ``lap_analysis.{md,json}`` and
+  ``lap_analysis.mcap`` with its Foxglove layout (``codriver.eval.lap_report``).
 """
 
 from __future__ import annotations
@@ -260,6 +263,13 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
         track=cfg.track,
     )
     t0_ns = time.time_ns()
+    dt_s = float(getattr(env, "base_env", env).scenario.cfg.dt_s)
+    starts = episode_start_times_ns(first_episode_mask(rollout).cpu().numpy(), dt_s, t0_ns)
+    if cfg.analysis:
+        from codriver.eval.lap_report import write_lap_analysis
+
+        title = run_title(cfg, run_cfg, state["frames"], which)
+        write_lap_analysis(out, env, rollout, poses, track=cfg.track, title=title, start_times_ns=starts)
     if cfg.scenes > 0:
         scenes = scene_arrays(env, rollout, poses, cfg.scenes)
         write_scene_file(
@@ -270,8 +280,6 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
             gap_s=SCENE_GAP_S,
         )
     if cfg.video_episodes > 0:
-        dt_s = float(getattr(env, "base_env", env).scenario.cfg.dt_s)
-        starts = episode_start_times_ns(first_episode_mask(rollout).cpu().numpy(), dt_s, t0_ns)
         write_videos(
             out,
             frames.videos(),

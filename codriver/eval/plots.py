@@ -74,7 +74,7 @@ def path_distance_m(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
 
 
-def _draw_road(ax, road_xy: np.ndarray, closed: bool) -> None:
+def draw_road(ax, road_xy: np.ndarray, closed: bool) -> None:
     """Centre line (dashed) and edges of one road [3, P, 2] m (non-finite padding dropped)."""
     for k, line in enumerate(road_xy):
         line = line[np.isfinite(line).all(-1)]
@@ -144,7 +144,7 @@ def episodes_figure(
     figure.suptitle(title)
     axes = figure.subplots(len(driven), 2, squeeze=False, gridspec_kw={"width_ratios": (1.15, 1.0)})
     for (ax_map, ax_speed), road in zip(axes, driven):
-        _draw_road(ax_map, roads_xy[road], closed_roads)
+        draw_road(ax_map, roads_xy[road], closed_roads)
         episodes = np.flatnonzero(road_index == road)
         for i in episodes:
             xy, speed = trajectories_xy[i][valid[i]], speed_kmh[i][valid[i]]

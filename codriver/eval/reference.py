@@ -210,6 +210,7 @@ class ReferenceLap:
     sector_times_s: np.ndarray  # [N_SECTORS] s, equal-distance sectors from vertex 0
     s_m: np.ndarray  # [N] m, arc length of each vertex of the line
     speed_mps: np.ndarray  # [N] m/s, limit speed at each vertex
+    time_s: np.ndarray  # [N] s, time at each vertex since vertex 0
     curvature_1pm: np.ndarray  # [N] 1/m, signed curvature of the line
     x_m: np.ndarray  # [N] m, the line driven
     y_m: np.ndarray  # [N] m
@@ -383,6 +384,7 @@ def reference_lap(
         sector_times_s=np.diff(bounds),
         s_m=geo["s_m"],
         speed_mps=speed,
+        time_s=t_m[:-1],
         curvature_1pm=geo["curvature_1pm"],
         x_m=xy[:, 0],
         y_m=xy[:, 1],
