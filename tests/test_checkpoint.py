@@ -93,6 +93,15 @@ def test_best_is_a_finite_improvement_evaluated_at_this_checkpoint():
     assert new_best(stale, 6, "eval/laps", 1.0) == 2.0 and new_best(stale, 6, "eval/speed", -1.0) is None
 
 
+def test_a_minus_sign_makes_the_lowest_value_best():
+    best, scores = -float("inf"), []
+    for frames, ratio in ((1, float("nan")), (2, 1.8), (3, 1.9), (4, 1.4), (5, 1.4)):
+        score = new_best({"lap_time_ratio": ratio, "frames": frames}, frames, "-eval/lap_time_ratio", best)
+        scores.append(score)
+        best = best if score is None else score
+    assert scores == [None, -1.8, None, -1.4, None]  # no lap is never best; a faster lap is
+
+
 def test_replay_buffer_saved_beside_the_checkpoint_and_replaced_atomically(tmp_path, monkeypatch):
     save_checkpoint(tmp_path, {"frames": 10}, replay_buffer=_buffer(10))
     save_checkpoint(tmp_path, {"frames": 20}, replay_buffer=_buffer(20))

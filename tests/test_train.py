@@ -72,6 +72,8 @@ def test_smoke_run_every_algo(algo, tmp_path, capsys):
     assert len(loss.values) >= 1 and torch.isfinite(torch.as_tensor(loss.values)).all()
     evals = scalars["/eval/return"]
     assert list(evals.steps)[0] == 0 and list(evals.steps)[-1] == expected_frames
+    # the held-out circuits' centre-line reference laps, and the ratio (NaN until a lap is driven)
+    assert (scalars["/eval/reference_lap_time_s"].values > 10.0).all() and "/eval/lap_time_ratio" in scalars
     config = OmegaConf.create(read_attachments(tmp_path / "run.mcap")["config.yaml"].decode())
     assert config.algo.name == algo
     assert read_metadata(tmp_path / "run.mcap")["run"]["git_revision"]

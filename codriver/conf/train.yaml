@@ -33,7 +33,7 @@ eval:
 checkpoint:
   every_frames: 2_000_000
   save_replay_buffer: true
-  best_metric: eval/return
+  best_metric: eval/return   # higher is better; -eval/<name>: lower is (-eval/lap_time_ratio)
 
 hydra:
   help:
@@ -74,6 +74,8 @@ hydra:
       Presets (add with +experiment=<name>):
         +experiment=smoke        the default experiment in seconds (tests, CI, trying a config)
         +experiment=race_paper   the race paper's PPO as published (slow on CPU)
+        +experiment=race_limit   the default race run longer (140 M frames, 256-wide networks; 3 h guard)
+        +experiment=race_specialist env.track=<CSV>  PPO on one real circuit, best = fastest lap (60 min)
         +experiment=race_td3     TD3 on the race scenario
         +experiment=hug_drl      Hug-DRL on the race scenario with the simulated human
         +experiment=tor_ppo      PPO on the take-over scenario

@@ -49,10 +49,9 @@ from codriver.config import register, resolve_device
 from codriver.envs.transforms import wrap_env
 from codriver.eval.cli import parse_command_line, usage_error
 from codriver.eval.metrics import (
-    add_lap_time_ratio,
-    episode_metrics,
     evaluate,
     first_episode_mask,
+    race_metrics,
     scene_arrays,
     summarize_metrics,
 )
@@ -227,10 +226,8 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
     rollout, poses = evaluate(
         policy, env, cfg.max_steps, seed=cfg.seed, on_step=frames if cfg.video_episodes > 0 else None
     )
-    metrics = episode_metrics(rollout)
+    metrics = race_metrics(env, rollout, poses["road_idx"])
     reference_s = env_reference_lap_time_s(env)
-    if reference_s is not None:
-        metrics = add_lap_time_ratio(metrics, reference_s)
     per_episode = {k: [float(x) for x in v] for k, v in metrics.items()}
     summary = summarize_metrics(metrics)
     out = output_dir(cfg)

@@ -12,8 +12,9 @@ and keeps, for every slot, its *first* episode (the steps up to and including it
   coded TOR facts ``outcome`` and ``reaction_method`` become one indicator per category;
 - race: ``lap_completed`` (laps >= 1), ``lap_time_s`` (NaN where no lap was completed) and
   ``ended_<event>`` for each termination event of ``rewards.RACE_EVENTS`` (1 where that event
-  ended the episode: what to look at when a policy fails on a new track); ``add_lap_time_ratio``
-  adds ``lap_time_ratio`` against the track's reference lap.
+  ended the episode: what to look at when a policy fails on a new track); ``race_metrics`` adds
+  each episode's ``reference_lap_time_s`` (its circuit's centre-line reference lap) and
+  ``lap_time_ratio``.
 """
 
 from __future__ import annotations
@@ -132,13 +133,33 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
     return metrics
 
 
-def add_lap_time_ratio(metrics: dict[str, torch.Tensor], reference_lap_time_s: float) -> dict[str, torch.Tensor]:
-    """``metrics`` with ``lap_time_ratio`` = ``lap_time_s`` / the track's reference lap time
-    (``codriver.eval.reference``: 1.0 is the point-mass limit on the centre line; NaN where no lap
-    was completed); unchanged where there is no lap time."""
+def add_lap_time_ratio(metrics: dict[str, torch.Tensor], reference_lap_time_s) -> dict[str, torch.Tensor]:
+    """``metrics`` with ``lap_time_ratio`` = ``lap_time_s`` / the track's reference lap time (a
+    float, or [B] per episode; ``codriver.eval.reference``: 1.0 is the point-mass limit on the
+    centre line; NaN where no lap was completed); unchanged where there is no lap time."""
     if "lap_time_s" not in metrics:
         return metrics
     return {**metrics, "lap_time_ratio": metrics["lap_time_s"] / reference_lap_time_s}
+
+
+def race_metrics(env: EnvBase, rollout: TensorDictBase, road_idx: torch.Tensor) -> dict[str, torch.Tensor]:
+    """``episode_metrics`` and, where the env's roads are circuits, each episode's centre-line
+    ``reference_lap_time_s`` (its road's, ``road_idx`` [B] from ``evaluate``) and ``lap_time_ratio``."""
+    from codriver.eval.reference import PointMass, road_reference_lap_times_s
+
+    metrics = episode_metrics(rollout)
+    scenario = getattr(getattr(env, "base_env", env), "scenario", None)
+    if "lap_time_s" not in metrics or scenario is None:
+        return metrics
+    try:
+        car = PointMass.of(scenario.params)
+    except ValueError:  # cars that differ across the env slots (randomised): no one reference
+        return metrics
+    per_road = road_reference_lap_times_s(scenario.bank, car)
+    if per_road is None:
+        return metrics
+    reference_s = torch.as_tensor(per_road, dtype=torch.float32)[road_idx.cpu()].to(metrics["lap_time_s"].device)
+    return {**add_lap_time_ratio(metrics, reference_s), "reference_lap_time_s": reference_s}
 
 
 def summarize_metrics(metrics: dict[str, torch.Tensor]) -> dict[str, float]:

@@ -451,6 +451,25 @@ def _centre_lap_time_s(track: str, car: PointMass) -> float:
     return reference_lap(track, car).lap_time_s
 
 
+@functools.lru_cache(maxsize=1024)
+def _road_lap_time_s(road_bytes: bytes, n: int, car: PointMass) -> float:
+    x, y, right, left = np.frombuffer(road_bytes, np.float64).reshape(4, n)
+    return reference_lap(Polyline(np.stack([x, y], 1), right, left, True), car).lap_time_s
+
+
+def road_reference_lap_times_s(bank: RoadBank, car: PointMass) -> np.ndarray | None:
+    """[R] centre-line reference lap time of every road of ``bank`` (computed once per road and
+    car), or None where the bank holds an open road."""
+    if not bool(bank.closed.all()):
+        return None
+    times = []
+    for r in range(int(bank.batch_size[0])):
+        line = bank.polyline(r)
+        columns = [np.asarray(line.xy)[:, 0], np.asarray(line.xy)[:, 1], line.width_right_m, line.width_left_m]
+        times.append(_road_lap_time_s(np.stack(columns).astype(np.float64).tobytes(), len(line.xy), car))
+    return np.asarray(times)
+
+
 def env_reference_lap_time_s(env) -> float | None:
     """The centre-line reference lap time of the env's track and car (computed once per track and
     car), or None where the env does not drive one fixed track (``cfg.track`` unset or absent)."""

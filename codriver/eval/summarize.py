@@ -32,9 +32,11 @@ from codriver.eval.cli import parse_command_line, usage_error
 from codriver.eval.plots import plot_learning_curves
 from codriver.eval.statistics import bootstrap_ci, t_ci
 from codriver.logger.mcap_logger import MCAPLogger
-from codriver.logger.reader import Series, read_scalars
+from codriver.logger.reader import Series, read_scalars, scalar_wall_times_s
 
 DEFAULTS_LABEL = "(defaults)"
+X_AXES = {"frames": "frames", "wall_s": "wall time since the run's first log message, s"}
+"""What a learning curve runs over (``x=``): the frames a scalar was logged at, or its wall time."""
 T_INTERVAL_MAX_RUNS = 10
 """Groups of fewer runs get Student's t interval of the mean; larger ones a percentile bootstrap."""
 
@@ -71,6 +73,7 @@ class MultirunSummary:
     last_n: int
     confidence_level: float
     rows: list[ConfigSummary]
+    x: str
     runs: list[RunResult]
     skipped: list[tuple[str, str]] = field(default_factory=list)
     """(run dir, reason) of every job dir that gave no value."""
@@ -151,7 +154,9 @@ class MultirunSummary:
         curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         for run in self.runs:
             curves.setdefault(run.config, []).append((run.curve.steps, run.curve.values))
-        paths["png"] = plot_learning_curves(curves, out_dir / "learning_curves.png", metric=self.metric)
+        paths["png"] = plot_learning_curves(
+            curves, out_dir / "learning_curves.png", metric=self.metric, xlabel=X_AXES[self.x]
+        )
         return paths
 
 
@@ -213,10 +218,14 @@ def summarize_multirun(
     confidence_level: float = 0.95,
     n_resamples: int = 9999,
     seed: int = 0,
+    x: str = "frames",
 ) -> MultirunSummary:
-    """Group the runs of ``multirun_dir`` by configuration and summarise ``metric`` over each group."""
+    """Group the runs of ``multirun_dir`` by configuration and summarise ``metric`` over each group;
+    the learning curves run over ``x`` (``X_AXES``)."""
     if last_n < 1:
         raise ValueError(f"summarize_multirun: last_n={last_n} must be >= 1")
+    if x not in X_AXES:
+        raise ValueError(f"summarize_multirun: x={x!r}; choose one of {sorted(X_AXES)}")
     topic = MCAPLogger.topic(metric)
     runs: list[RunResult] = []
     skipped: list[tuple[str, str]] = []
@@ -230,6 +239,8 @@ def summarize_multirun(
         if series is None:
             skipped.append((str(run_dir), f"no topic {topic} in {mcap_name}"))
             continue
+        if x == "wall_s":
+            series = Series(scalar_wall_times_s(mcap_path, topic), series.values)
         value = final_value(series.values, last_n)
         if math.isnan(value):
             skipped.append((str(run_dir), f"no finite value on {topic}"))
@@ -249,7 +260,7 @@ def summarize_multirun(
                 config, int(values.size), float(values.mean()), std, low, high, method, tuple(float(v) for v in values)
             )
         )
-    return MultirunSummary(metric, last_n, confidence_level, rows, runs, skipped)
+    return MultirunSummary(metric, last_n, confidence_level, rows, x, runs, skipped)
 
 
 @dataclass
@@ -261,6 +272,7 @@ class SummarizeArgs:
     last_n: int = 1
     mcap_name: str = "run.mcap"
     ignore: list[str] = field(default_factory=lambda: ["seed"])
+    x: str = "frames"
     out: str | None = None
 
 
@@ -278,7 +290,11 @@ keys:
   mcap_name=run.mcap   the log file of each job
   ignore=[seed]        override keys that do not define a configuration (besides the run's own
                        hydra.job.config.override_dirname.exclude_keys)
+  x=frames             the learning curves' axis: frames | wall_s (wall time since the run's
+                       first log message)
   out=<dir>            output directory (default: the multirun dir)
+
+The directory may be one run's: codriver-eval summarize outputs/<date>/<run> metric=eval/lap_time_ratio x=wall_s
 
 example:
   codriver-eval summarize multirun/2026-12-16/10-00-00 metric=eval/laps last_n=3"""
@@ -297,8 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not Path(args.dir).is_dir():
         usage_error("codriver-eval summarize", f"{args.dir} is not a directory", example)
+    if args.x not in X_AXES:
+        usage_error("codriver-eval summarize", f"x={args.x}: choose one of {', '.join(X_AXES)}", example)
     summary = summarize_multirun(
-        args.dir, args.metric, last_n=args.last_n, mcap_name=args.mcap_name, ignore=args.ignore
+        args.dir, args.metric, last_n=args.last_n, mcap_name=args.mcap_name, ignore=args.ignore, x=args.x
     )
     print(summary.table())
     paths = summary.write(args.out or args.dir)

@@ -65,6 +65,18 @@ def read_scalars(path: str | os.PathLike, topics: Iterable[str] | None = None) -
     }
 
 
+def scalar_wall_times_s(path: str | os.PathLike, topic: str) -> np.ndarray:
+    """[N] wall-clock time of each message on the scalar ``topic`` (file order, as ``read_scalars``),
+    in s since the file's first message: the log time ``MCAPLogger`` stamps. A resumed run's file
+    keeps its earlier messages' times, so its downtime is in the curve."""
+    start, times = None, []
+    for channel, schema, message in _channels_and_messages(RecordStream(path)):
+        start = message.log_time if start is None else start
+        if channel.topic == topic and schema is not None and schema.name == SCALAR_SCHEMA_NAME:
+            times.append(message.log_time - start)
+    return np.asarray(times, dtype=np.float64) * 1e-9
+
+
 def read_messages(path: str | os.PathLike, topic: str) -> list[tuple[int, dict]]:
     """``[(log_time_ns, decoded JSON payload)]`` of every message on ``topic``, in file order."""
     return [

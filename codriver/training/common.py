@@ -6,7 +6,8 @@ class runs the loop:
 
     for each batch of B x T frames:  update  ->  progress + log  ->  [evaluate]  ->  [checkpoint]
 
-Evaluation runs the deterministic policy on the held-out road set every ``eval.every_frames``.
+Evaluation runs the deterministic policy on the held-out road set every ``eval.every_frames``
+(on circuits also ``eval/lap_time_ratio``, lap time over the road's reference lap).
 Checkpoints (``checkpoints/last.pt`` and ``best.pt`` by ``checkpoint.best_metric``) are written
 atomically at batch boundaries every ``checkpoint.every_frames``; what they hold and how a run
 resumes from one (``resume=<run dir>``, bit for bit) is ``codriver.training.resume``.
@@ -35,8 +36,8 @@ from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.config import resolve_device
 from codriver.envs.transforms import wrap_env
 from codriver.eval.metrics import (
-    episode_metrics,
     evaluate,
+    race_metrics,
     scene_arrays,
     summarize_metrics,
 )
@@ -286,7 +287,7 @@ class Trainer(abc.ABC):
         cfg = self.cfg.eval
         t0 = time.monotonic()
         rollout, poses = evaluate(self.eval_policy, self.eval_env, cfg.max_steps, seed=cfg.seed)
-        metrics = summarize_metrics(episode_metrics(rollout))
+        metrics = summarize_metrics(race_metrics(self.eval_env, rollout, poses["road_idx"]))
         metrics["wall_s"] = time.monotonic() - t0
         self.log_scalars("eval", metrics)
         if self.logger is not None and cfg.scenes > 0 and hasattr(self.logger, "log_eval_scene"):

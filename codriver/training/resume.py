@@ -50,9 +50,11 @@ def checkpoint_state(trainer: Trainer) -> dict[str, Any]:
 
 
 def new_best(last_eval: dict[str, float], frames: int, best_metric: str, best_score: float) -> float | None:
-    """The ``best_metric`` (``eval/<name>``, higher is better) of ``last_eval`` when that evaluation
-    ran at ``frames`` and its finite score beats ``best_score``; else None."""
-    score = last_eval.get(best_metric.removeprefix("eval/"), math.nan)
+    """The score of ``best_metric`` (``eval/<name>``, higher is better; ``-eval/<name>``: lower is
+    better, the score is its negative, e.g. ``-eval/lap_time_ratio``) in ``last_eval`` when that
+    evaluation ran at ``frames`` and its finite score beats ``best_score``; else None."""
+    sign = -1.0 if best_metric.startswith("-") else 1.0
+    score = sign * last_eval.get(best_metric.removeprefix("-").removeprefix("eval/"), math.nan)
     if last_eval.get("frames") == frames and math.isfinite(score) and score > best_score:
         return score
     return None

@@ -227,3 +227,21 @@ def test_lap_time_ratio_of_an_env_on_a_fixed_track():
     assert ratio[0] == pytest.approx(2.0) and math.isnan(ratio[1])
     assert env_reference_lap_time_s(make_env("race", batch_size=1, track=None)) is None
     assert env_reference_lap_time_s(make_env("tor", batch_size=1)) is None
+
+
+def test_every_episode_of_a_circuit_bank_gets_its_roads_reference_and_ratio():
+    from codriver.eval.metrics import evaluate, race_metrics
+
+    env = make_env("race", batch_size=3, track=None, road_bank_size=2, seed=5)
+
+    def coast(td):
+        return td.set("action", torch.zeros(3, 2))
+
+    rollout, poses = evaluate(coast, env, max_steps=5)
+    metrics = race_metrics(env, rollout, poses["road_idx"])
+    bank = env.scenario.bank
+    expected = [reference_lap(bank[r : r + 1]).lap_time_s for r in poses["road_idx"].tolist()]
+    np.testing.assert_allclose(metrics["reference_lap_time_s"].numpy(), expected, rtol=1e-6)
+    assert torch.isnan(metrics["lap_time_ratio"]).all()  # no lap in 5 steps
+    ratio = add_lap_time_ratio({"lap_time_s": 1.5 * metrics["reference_lap_time_s"]}, metrics["reference_lap_time_s"])
+    np.testing.assert_allclose(ratio["lap_time_ratio"].numpy(), 1.5, rtol=1e-6)

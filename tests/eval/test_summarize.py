@@ -144,3 +144,35 @@ def test_labels_are_the_sweep_folder_names_without_seed(tmp_path):
     assert row.config == "algo=td3,eval.episodes=2" and row.n_runs == 3 and row.mean == pytest.approx(3.0)
     for run in summarize_multirun(sweep).runs:
         assert run.config == ",".join(item for item in run.run_dir.name.split(",") if not item.startswith("seed="))
+
+
+def test_one_runs_learning_curve_runs_over_its_wall_time(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    from codriver.logger.mcap_logger import SCALAR_SCHEMA
+    from codriver.logger.reader import SCALAR_SCHEMA_NAME, scalar_wall_times_s
+
+    run_dir = tmp_path / "outputs" / "run"
+    (run_dir / ".hydra").mkdir(parents=True)
+    (run_dir / ".hydra" / "overrides.yaml").write_text("- env.track=BrandsHatch.csv\n")
+    log_times_s = [100.0, 160.0, 400.0]  # the first message at 100 s, then 60 s and 300 s into the run
+    with open(run_dir / "run.mcap", "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        schema_id = writer.register_schema(SCALAR_SCHEMA_NAME, "jsonschema", SCALAR_SCHEMA)
+        channel = writer.register_channel("/eval/lap_time_ratio", "json", schema_id)
+        for k, (t_s, ratio) in enumerate(zip(log_times_s, [math.nan, 1.6, 1.3])):
+            value = None if math.isnan(ratio) else ratio
+            data = json.dumps({"step": 1000 * k, "value": value}).encode()
+            writer.add_message(channel, log_time=int(t_s * 1e9), publish_time=int(t_s * 1e9), data=data)
+        writer.finish()
+    np.testing.assert_allclose(scalar_wall_times_s(run_dir / "run.mcap", "/eval/lap_time_ratio"), [0.0, 60.0, 300.0])
+    summary = summarize_multirun(run_dir, "eval/lap_time_ratio", x="wall_s")
+    (run,) = summary.runs
+    np.testing.assert_allclose(run.curve.steps, [0.0, 60.0, 300.0])
+    assert run.value == 1.3 and summary.rows[0].config == "env.track=BrandsHatch.csv"
+    assert main([str(run_dir), "metric=eval/lap_time_ratio", "x=wall_s", f"out={tmp_path / 'out'}"]) == 0
+    assert (tmp_path / "out" / "learning_curves.png").stat().st_size > 5_000
+    with pytest.raises(SystemExit):
+        main([str(run_dir), "x=hours"])
+    assert "x=hours: choose one of frames, wall_s" in capsys.readouterr().err
