@@ -155,10 +155,10 @@ def race_metrics(env: EnvBase, rollout: TensorDictBase, road_idx: torch.Tensor) 
         car = PointMass.of(scenario.params)
     except ValueError:  # cars that differ across the env slots (randomised): no one reference
         return metrics
-    per_road = road_reference_lap_times_s(scenario.bank, car)
-    if per_road is None:
+    per_episode = road_reference_lap_times_s(scenario.bank, car, road_idx.cpu().numpy())
+    if per_episode is None:
         return metrics
-    reference_s = torch.as_tensor(per_road, dtype=torch.float32)[road_idx.cpu()].to(metrics["lap_time_s"].device)
+    reference_s = torch.as_tensor(per_episode, dtype=torch.float32, device=metrics["lap_time_s"].device)
     return {**add_lap_time_ratio(metrics, reference_s), "reference_lap_time_s": reference_s}
 
 

@@ -457,14 +457,14 @@ def _road_lap_time_s(road_bytes: bytes, n: int, car: PointMass) -> float:
     return reference_lap(Polyline(np.stack([x, y], 1), right, left, True), car).lap_time_s
 
 
-def road_reference_lap_times_s(bank: RoadBank, car: PointMass) -> np.ndarray | None:
-    """[R] centre-line reference lap time of every road of ``bank`` (computed once per road and
-    car), or None where the bank holds an open road."""
+def road_reference_lap_times_s(bank: RoadBank, car: PointMass, road_idx) -> np.ndarray | None:
+    """Centre-line reference lap time of each road ``road_idx`` [B] of ``bank`` (rows; computed once
+    per road and car), or None where the bank holds an open road."""
     if not bool(bank.closed.all()):
         return None
     times = []
-    for r in range(int(bank.batch_size[0])):
-        line = bank.polyline(r)
+    for r in np.asarray(road_idx).reshape(-1).tolist():
+        line = bank.polyline(int(r))
         columns = [np.asarray(line.xy)[:, 0], np.asarray(line.xy)[:, 1], line.width_right_m, line.width_left_m]
         times.append(_road_lap_time_s(np.stack(columns).astype(np.float64).tobytes(), len(line.xy), car))
     return np.asarray(times)
