@@ -79,6 +79,14 @@ def test_smoke_run_every_algo(algo, tmp_path, capsys):
     assert read_metadata(tmp_path / "run.mcap")["run"]["git_revision"]
 
 
+def test_a_lap_time_best_metric_keeps_the_last_checkpoint_as_best_until_a_lap(tmp_path):
+    cfg = _compose(["checkpoint.best_metric=-eval/lap_time_ratio", *_small("ppo")])
+    run(cfg, tmp_path)
+    ratios = read_scalars(tmp_path / "run.mcap")["/eval/lap_time_ratio"].values
+    assert all(math.isnan(r) for r in ratios)  # no lap in a seconds-long run
+    assert load_checkpoint(tmp_path, "best")["frames"] == load_checkpoint(tmp_path, "last")["frames"]
+
+
 def _final_state(path: Path) -> dict:
     return load_checkpoint(path, "last")
 

@@ -62,10 +62,11 @@ def new_best(last_eval: dict[str, float], frames: int, best_metric: str, best_sc
 
 def save(trainer: Trainer) -> None:
     """``last.pt`` (with the replay buffer, if any) always, ``best.pt`` when the evaluation at this
-    frame count beat the best score (``new_best``); both atomic (``codriver.checkpoint``)."""
+    frame count beat the best score (``new_best``), or as long as no evaluation has had a finite
+    score (a lap-time metric before the first lap); both atomic (``codriver.checkpoint``)."""
     score = new_best(trainer.last_eval, trainer.frames, trainer.cfg.checkpoint.best_metric, trainer.best_score)
-    improved = score is not None
-    if improved:
+    improved = score is not None or trainer.best_score == -math.inf
+    if score is not None:
         trainer.best_score = score
     state = checkpoint_state(trainer)
     save_checkpoint(trainer.run_dir, state, "last", replay_buffer=trainer.checkpointed_buffer())
