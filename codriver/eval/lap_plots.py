@@ -33,7 +33,8 @@ def lap_analysis_figure(analysis: LapAnalysis, road_xy: np.ndarray, *, title: st
     ax_map = figure.add_subplot(grid[0:2, 1])
     ax_gg = figure.add_subplot(grid[2:5, 1])
 
-    top_kmh = float(max(speed_kmh.max(initial=0.0), ref.speed_mps.max() * KMH_PER_MPS))
+    references = [ref] + ([] if analysis.racing_line is None else [analysis.racing_line])
+    top_kmh = float(max(speed_kmh.max(initial=0.0), *(r.speed_mps.max() * KMH_PER_MPS for r in references)))
     ax_speed.plot(ref.s_m, ref.speed_mps * KMH_PER_MPS, color="0.4", lw=1.0, label="reference (centre line)")
     if analysis.racing_line is not None:
         racing = analysis.racing_line
