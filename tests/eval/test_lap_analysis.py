@@ -133,3 +133,29 @@ def test_a_racing_line_reference_is_refused_as_the_delta_axis():
     ref = reference_lap(circle(80.0), FLAT_CAR, line="min_curvature")
     with pytest.raises(ValueError, match="centre-line"):
         analyse_lap("circle", slower_lap(ref, 0.1), ref, FLAT_CAR)
+
+
+def test_episodes_on_procedural_circuits_are_analysed_once_per_circuit_against_their_own_reference():
+    import torch
+
+    from codriver.envs.factory import make_env
+    from codriver.eval.lap_report import analyse_episodes
+    from codriver.eval.metrics import evaluate
+
+    env = make_env("race", batch_size=3, track=None, road_bank_size=2, seed=3, random_start=False, start_speed_mps=0.0)
+
+    def full_throttle(td):
+        return td.set("action", torch.tensor([[0.0, 1.0]]).expand(3, 2))
+
+    rollout, poses = evaluate(full_throttle, env, max_steps=40)
+    analysed = analyse_episodes(env, rollout, poses, track=None)
+    roads = poses["road_idx"].tolist()
+    assert [episode for episode, _ in analysed] == sorted({roads.index(r) for r in roads})
+    for episode, analysis in analysed:
+        r = roads[episode]
+        assert analysis.name == f"road {int(env.scenario.bank.road_id[r])}"
+        assert analysis.reference.lap_time_s == pytest.approx(reference_lap(env.scenario.bank[r : r + 1]).lap_time_s)
+        assert len(analysis.trace.time_s) == 40 and (analysis.trace.throttle == 1.0).all()
+        assert np.all(np.diff(analysis.trace.distance_m) > 0)  # full throttle from a standing start
+    with pytest.raises(ValueError, match="start at the start line"):
+        analyse_episodes(make_env("race", batch_size=3, track=None, road_bank_size=2), rollout, poses, track=None)
