@@ -72,9 +72,19 @@ def test_smoke_run_every_algo(algo, tmp_path, capsys):
     assert len(loss.values) >= 1 and torch.isfinite(torch.as_tensor(loss.values)).all()
     evals = scalars["/eval/return"]
     assert list(evals.steps)[0] == 0 and list(evals.steps)[-1] == expected_frames
+    # the held-out circuits' centre-line reference laps, and the ratio (NaN until a lap is driven)
+    assert (scalars["/eval/reference_lap_time_s"].values > 10.0).all() and "/eval/lap_time_ratio" in scalars
     config = OmegaConf.create(read_attachments(tmp_path / "run.mcap")["config.yaml"].decode())
     assert config.algo.name == algo
     assert read_metadata(tmp_path / "run.mcap")["run"]["git_revision"]
+
+
+def test_a_lap_time_best_metric_keeps_the_last_checkpoint_as_best_until_a_lap(tmp_path):
+    cfg = _compose(["checkpoint.best_metric=-eval/lap_time_ratio", *_small("ppo")])
+    run(cfg, tmp_path)
+    ratios = read_scalars(tmp_path / "run.mcap")["/eval/lap_time_ratio"].values
+    assert all(math.isnan(r) for r in ratios)  # no lap in a seconds-long run
+    assert load_checkpoint(tmp_path, "best")["frames"] == load_checkpoint(tmp_path, "last")["frames"]
 
 
 def _final_state(path: Path) -> dict:

@@ -24,7 +24,10 @@ writes into ``out`` (default ``<run dir>/eval/<track or road set>_<which>/``, fo
 - ``episodes.mcap``: the first ``scenes`` episodes as Foxglove scenes;
 - ``episode_<i>.gif`` and ``video.mcap``: bird's-eye videos of the first ``video_episodes``
   episodes (every ``video_stride``-th step; ``/eval/camera`` CompressedImage PNGs, on the scene
-  file's timeline).
+  file's timeline);
+- with ``analysis=true`` (race): the lap analysis of the first episode on each circuit against
+  the car's reference lap, ``lap_analysis_<circuit>.png``, ``lap_analysis.{md,json}`` and
+  ``lap_analysis.mcap`` with its Foxglove layout (``codriver.eval.lap_report``).
 """
 
 from __future__ import annotations
@@ -46,10 +49,9 @@ from codriver.config import register, resolve_device
 from codriver.envs.transforms import wrap_env
 from codriver.eval.cli import parse_command_line, usage_error
 from codriver.eval.metrics import (
-    add_lap_time_ratio,
-    episode_metrics,
     evaluate,
     first_episode_mask,
+    race_metrics,
     scene_arrays,
     summarize_metrics,
 )
@@ -224,10 +226,8 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
     rollout, poses = evaluate(
         policy, env, cfg.max_steps, seed=cfg.seed, on_step=frames if cfg.video_episodes > 0 else None
     )
-    metrics = episode_metrics(rollout)
+    metrics = race_metrics(env, rollout, poses["road_idx"])
     reference_s = env_reference_lap_time_s(env)
-    if reference_s is not None:
-        metrics = add_lap_time_ratio(metrics, reference_s)
     per_episode = {k: [float(x) for x in v] for k, v in metrics.items()}
     summary = summarize_metrics(metrics)
     out = output_dir(cfg)
@@ -260,6 +260,13 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
         track=cfg.track,
     )
     t0_ns = time.time_ns()
+    dt_s = float(getattr(env, "base_env", env).scenario.cfg.dt_s)
+    starts = episode_start_times_ns(first_episode_mask(rollout).cpu().numpy(), dt_s, t0_ns)
+    if cfg.analysis:
+        from codriver.eval.lap_report import write_lap_analysis
+
+        title = run_title(cfg, run_cfg, state["frames"], which)
+        write_lap_analysis(out, env, rollout, poses, track=cfg.track, title=title, start_times_ns=starts)
     if cfg.scenes > 0:
         scenes = scene_arrays(env, rollout, poses, cfg.scenes)
         write_scene_file(
@@ -270,8 +277,6 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
             gap_s=SCENE_GAP_S,
         )
     if cfg.video_episodes > 0:
-        dt_s = float(getattr(env, "base_env", env).scenario.cfg.dt_s)
-        starts = episode_start_times_ns(first_episode_mask(rollout).cpu().numpy(), dt_s, t0_ns)
         write_videos(
             out,
             frames.videos(),

@@ -210,6 +210,7 @@ class ReferenceLap:
     sector_times_s: np.ndarray  # [N_SECTORS] s, equal-distance sectors from vertex 0
     s_m: np.ndarray  # [N] m, arc length of each vertex of the line
     speed_mps: np.ndarray  # [N] m/s, limit speed at each vertex
+    time_s: np.ndarray  # [N] s, time at each vertex since vertex 0
     curvature_1pm: np.ndarray  # [N] 1/m, signed curvature of the line
     x_m: np.ndarray  # [N] m, the line driven
     y_m: np.ndarray  # [N] m
@@ -383,6 +384,7 @@ def reference_lap(
         sector_times_s=np.diff(bounds),
         s_m=geo["s_m"],
         speed_mps=speed,
+        time_s=t_m[:-1],
         curvature_1pm=geo["curvature_1pm"],
         x_m=xy[:, 0],
         y_m=xy[:, 1],
@@ -447,6 +449,25 @@ def main(argv: list[str] | None = None) -> int:
 @functools.lru_cache(maxsize=64)
 def _centre_lap_time_s(track: str, car: PointMass) -> float:
     return reference_lap(track, car).lap_time_s
+
+
+@functools.lru_cache(maxsize=1024)
+def _road_lap_time_s(road_bytes: bytes, n: int, car: PointMass) -> float:
+    x, y, right, left = np.frombuffer(road_bytes, np.float64).reshape(4, n)
+    return reference_lap(Polyline(np.stack([x, y], 1), right, left, True), car).lap_time_s
+
+
+def road_reference_lap_times_s(bank: RoadBank, car: PointMass, road_idx) -> np.ndarray | None:
+    """Centre-line reference lap time of each road ``road_idx`` [B] of ``bank`` (rows; computed once
+    per road and car), or None where the bank holds an open road."""
+    if not bool(bank.closed.all()):
+        return None
+    times = []
+    for r in np.asarray(road_idx).reshape(-1).tolist():
+        line = bank.polyline(int(r))
+        columns = [np.asarray(line.xy)[:, 0], np.asarray(line.xy)[:, 1], line.width_right_m, line.width_left_m]
+        times.append(_road_lap_time_s(np.stack(columns).astype(np.float64).tobytes(), len(line.xy), car))
+    return np.asarray(times)
 
 
 def env_reference_lap_time_s(env) -> float | None:
