@@ -17,7 +17,7 @@ import torch
 class PotentialConfig:
     """Widths (standard deviations, m) of the hint Gaussians."""
 
-    obstacle_sigma_m: float = 2.5
+    obstacle_sigma_m: float = 1.5
     trajectory_sigma_m: float = 1.5
     destination_sigma_m: float = 15.0
 
