@@ -74,6 +74,13 @@ def maneuver_features(ego_s, ego_d, hist_s, hist_d, hist_active, cfg: FeatureCon
 class ManeuverGRU(nn.Module):
     """GRU over eq. 3's feature sequence [N, T, 4] -> logits [N, 45] of eq. 4's maneuver classes."""
 
+    @classmethod
+    def load(cls, path: str, hidden: int = 64) -> ManeuverGRU:
+        """A model from a state_dict file that ``python -m codriver.guidance.prediction --save`` wrote."""
+        model = cls(hidden)
+        model.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+        return model
+
     def __init__(self, hidden: int = 64) -> None:
         super().__init__()
         self.gru = nn.GRU(4, hidden, batch_first=True)
@@ -231,6 +238,7 @@ def main(argv=None) -> None:
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--epochs", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save", default=None, help="write the trained GRU's state_dict here (for the study)")
     args = parser.parse_args(argv)
     train = build_samples(record_traffic("lane_change", args.envs, args.steps, args.seed, heldout=False))
     test = build_samples(record_traffic("lane_change", args.envs, args.steps, args.seed + 1, heldout=True))
@@ -241,6 +249,8 @@ def main(argv=None) -> None:
     print(f"samples: train {len(train[1])}, held-out {len(test[1])}")
     for name, pred in (("gru", gru), ("constant_velocity", test[2]), ("majority_class", majority)):
         print(name, {k: round(v, 3) for k, v in accuracy(pred, test[1]).items()})
+    if args.save:
+        torch.save(model.state_dict(), args.save)
 
 
 if __name__ == "__main__":

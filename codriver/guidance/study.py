@@ -25,6 +25,7 @@ from codriver.envs import make_env
 from codriver.envs.lane_expert import LaneExpert
 from codriver.envs.scenarios.multi_lane import OUTCOMES
 from codriver.guidance.mpc import GuidedController, MpcConfig
+from codriver.guidance.prediction import ManeuverGRU, ManeuverPredictor
 from codriver.guidance.risk import traffic_risk
 from codriver.guidance.simulated import SimulatedGesturer
 
@@ -76,12 +77,16 @@ class ManualDriver:
         return self.scenario.layout_action(steer, pedal.clamp(min=0.0), (-pedal).clamp(min=0.0))
 
 
-def run_mode(mode: str, layout: str, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, **env_kw) -> dict:
-    """Per-episode means [episodes] of ``METRICS`` and the outcome codes of one batch of first episodes."""
+def run_mode(
+    mode: str, layout: str, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, gru=None, **env_kw
+) -> dict:
+    """Per-episode means [episodes] of ``METRICS`` and the outcome codes of one batch of first episodes;
+    ``gru`` (a ``ManeuverGRU``) forecasts the traffic for the controller, constant velocity without it."""
     env = make_env("overtake", batch_size=episodes, seed=seed, heldout=True, layout=layout, **env_kw)
     sc = env.scenario
     if mode == "guided":
-        ctl = GuidedController(env, mpc, seed=seed)
+        predictor = ManeuverPredictor(gru, env) if gru is not None else None
+        ctl = GuidedController(env, mpc, predictor=predictor, seed=seed)
         gesturer = SimulatedGesturer(env, ctl, seed=seed)
     elif mode == "manual":
         driver = ManualDriver(env, seed=seed)
@@ -147,12 +152,14 @@ def paired_report(guided: dict, manual: dict) -> list[str]:
     return lines
 
 
-def compare(layouts, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, **env_kw) -> tuple[dict, dict]:
+def compare(
+    layouts, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, gru=None, **env_kw
+) -> tuple[dict, dict]:
     """Both modes over every layout; per-episode results concatenated in the same (paired) order."""
     runs = {"guided": [], "manual": []}
     for layout in layouts:
         for mode in runs:
-            runs[mode].append(run_mode(mode, layout, episodes, seed, max_time_s, mpc, **env_kw))
+            runs[mode].append(run_mode(mode, layout, episodes, seed, max_time_s, mpc, gru, **env_kw))
     joined = {}
     for mode, parts in runs.items():
         joined[mode] = {k: torch.cat([p[k] for p in parts]) for k in (*METRICS, "outcome")}
@@ -184,6 +191,7 @@ def main(argv=None) -> None:
     cmp_.add_argument("--episodes", type=int, default=8, help="episodes per layout (paired across modes)")
     cmp_.add_argument("--max-time", type=float, default=40.0, help="seconds per episode at most")
     cmp_.add_argument("--road-length", type=float, nargs=2, default=[300.0, 350.0])
+    cmp_.add_argument("--gru", default=None, help="a ManeuverGRU state_dict: the controller's traffic forecast")
     spd = sub.add_parser("speed", help="controller control steps per second")
     spd.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])
     spd.add_argument("--solves", type=int, default=5)
@@ -203,10 +211,15 @@ def main(argv=None) -> None:
                 f"{rate * b / 20.0:8.1f} cars at 20 Hz"
             )
         return
+    gru = ManeuverGRU.load(args.gru) if args.gru else None
     guided, manual = compare(
-        args.layouts, args.episodes, args.seed, args.max_time, mpc, road_length_m=list(args.road_length)
+        args.layouts, args.episodes, args.seed, args.max_time, mpc, gru, road_length_m=list(args.road_length)
     )
-    print(f"layouts {args.layouts}, {args.episodes} episodes each, seed {args.seed}, MPPI {args.samples} samples")
+    forecast = "GRU maneuvers" if gru is not None else "constant velocity"
+    print(
+        f"layouts {args.layouts}, {args.episodes} episodes each, seed {args.seed}, MPPI {args.samples} samples, "
+        f"H_p {args.horizon}, forecast {forecast}"
+    )
     print("\n".join(paired_report(guided, manual)))
     print("gestures fired (guided):", guided["gestures"])
 
