@@ -9,7 +9,14 @@ import torch
 
 from codriver.envs.lanes import make_lane_bank
 from codriver.envs.traffic.state import place_vehicles
-from codriver.guidance.risk import RiskConfig, bird_eye_grid, boundary_risk, object_risk, risk_at_world_points
+from codriver.guidance.risk import (
+    RiskConfig,
+    bird_eye_grid,
+    boundary_risk,
+    object_risk,
+    risk_at_world_points,
+    traffic_risk,
+)
 
 CFG = RiskConfig()
 
@@ -56,32 +63,22 @@ def test_speed_stretches_the_field_ahead_only_and_heading_turns_it():
 
 
 def test_inactive_objects_add_nothing_and_objects_superpose():
-    t = torch.tensor
-    r2 = object_risk(
-        t([[2.0]]),
-        t([[0.0]]),
-        t([[0.0, 5.0]]),
-        t([[0.0, 0.0]]),
-        t([[0.0, 0.0]]),
-        t([[4.0, 4.0]]),
-        t([[2.0, 2.0]]),
-        t([[0.0, 0.0]]),
-        t([[1.0, 1.0]]),
-        CFG,
-    )
-    r1 = object_risk(
-        t([[2.0]]),
-        t([[0.0]]),
-        t([[0.0, 5.0]]),
-        t([[0.0, 0.0]]),
-        t([[0.0, 0.0]]),
-        t([[4.0, 4.0]]),
-        t([[2.0, 2.0]]),
-        t([[0.0, 0.0]]),
-        t([[1.0, 0.0]]),
-        CFG,
-    )
-    torch.testing.assert_close(r2 - r1, _one([-3.0], [0.0])[None])
+    def two_objects(active):
+        pair = torch.tensor([[0.0, 0.0]])
+        return object_risk(
+            torch.tensor([[2.0]]),
+            torch.tensor([[0.0]]),
+            torch.tensor([[0.0, 5.0]]),
+            pair,
+            pair,
+            torch.tensor([[4.0, 4.0]]),
+            torch.tensor([[2.0, 2.0]]),
+            pair,
+            torch.tensor([active]),
+            CFG,
+        )
+
+    torch.testing.assert_close(two_objects([1.0, 1.0]) - two_objects([1.0, 0.0]), _one([-3.0], [0.0])[None])
 
 
 def test_boundary_risk_symmetric_peaks_at_the_edge_and_saturates_beyond():
@@ -107,16 +104,6 @@ def test_world_points_on_a_straight_road_match_frenet():
     torch.testing.assert_close(gy[0, :4], torch.tensor([3.0, 1.0, -1.0, -3.0]))
     near = torch.tensor([35])
     world = risk_at_world_points(bank, road, near, gx, gy, traffic, 3.5, CFG)
-    frenet = object_risk(
-        gx,
-        gy,
-        traffic.s_m,
-        traffic.d_m,
-        traffic.heading_rad,
-        traffic.length_m,
-        traffic.width_m,
-        traffic.speed_mps,
-        traffic.active,
-        CFG,
-    ) + boundary_risk(gy, 3.5, CFG)
-    torch.testing.assert_close(world, frenet, atol=1e-3, rtol=1e-4)
+    # on a straight road from the origin along +x, Frenet (s, d) is world (x, y)
+    torch.testing.assert_close(world, traffic_risk(gx, gy, traffic, 3.5, CFG), atol=1e-3, rtol=1e-4)
+    assert world.max() > 1.0
