@@ -35,7 +35,14 @@ from codriver.guidance.potentials import (
     trajectory_potential,
 )
 from codriver.guidance.prediction import constant_velocity_prediction
-from codriver.guidance.risk import RiskConfig, boundary_risk, object_risk
+from codriver.guidance.risk import (
+    RiskConfig,
+    bird_eye_grid,
+    boundary_risk,
+    frenet_of_world_points,
+    object_risk,
+    traffic_risk,
+)
 
 
 @dataclass(frozen=True)
@@ -311,6 +318,21 @@ class GuidedController(TensorDictModuleBase):
         else:
             xy = None
         self.give_batch(type(hint), mask, xy)
+
+    def risk_map(self, rows: int = 64, cols: int = 32, cell_m: float = 1.0, ahead_m=None) -> torch.Tensor:
+        """[B, rows, cols] the field the controller sees now on a car-aligned grid (``risk.bird_eye_grid``:
+        row 0 the farthest ahead, ``ahead_m`` of it ahead of the car, column 0 the leftmost): eq. 7's
+        R = Rc + Rb of the traffic as it stands plus Rnc = q_intention (U_Neg + U_Traj) of the hints, for display."""
+        env, cfg = self.env, self.cfg
+        drive, sc = env.drive_state, env.scenario
+        car = drive.vehicle
+        gx, gy = bird_eye_grid(car.x_m, car.y_m, car.yaw_rad, rows, cols, cell_m, ahead_m)
+        s, d = frenet_of_world_points(sc.bank, drive.road_idx, drive.vertex_idx, gx, gy, int(rows * cell_m) + 8)
+        field = traffic_risk(s, d, env.task_state.traffic, sc.half_width_m, cfg.risk)
+        points, h = torch.stack([s, d], -1), self.hints
+        rnc = obstacle_potential(points, h.obstacle_sd, h.obstacle_on, cfg.potentials)
+        rnc = rnc + trajectory_potential(points, h.trajectory_sd, h.trajectory_on, cfg.potentials)
+        return (field + cfg.q_intention * rnc).view(-1, rows, cols)
 
     # -- control --------------------------------------------------------------------------------
     def context(self) -> dict:

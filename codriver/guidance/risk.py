@@ -90,12 +90,9 @@ def traffic_risk(point_s_m, point_d_m, traffic, half_width_m, cfg: RiskConfig = 
     return rc + boundary_risk(point_d_m, half_width_m, cfg)
 
 
-def risk_at_world_points(
-    bank, road_idx, near_vertex_idx, x_m, y_m, traffic, half_width_m, cfg: RiskConfig = RiskConfig(), window=48
-):
-    """Rc + Rb [B, N] at world points ``x_m, y_m`` [B, N] on each slot's road, projected onto the Frenet
-    frame in a window of ``window`` vertices around ``near_vertex_idx`` [B] (about +-window m at 2 m
-    spacing: a bird's-eye grid around the car)."""
+def frenet_of_world_points(bank, road_idx, near_vertex_idx, x_m, y_m, window: int = 48):
+    """(s, d) [B, N] of world points ``x_m, y_m`` [B, N] on each slot's road, searched in a window of
+    ``window`` vertices around ``near_vertex_idx`` [B] (about +-window m at 2 m spacing)."""
     b, n = x_m.shape
     s, d, _, _ = frenet_project(
         bank,
@@ -106,7 +103,16 @@ def risk_at_world_points(
         near_vertex_idx[:, None].expand(b, n).reshape(-1),
         window,
     )
-    return traffic_risk(s.view(b, n), d.view(b, n), traffic, half_width_m, cfg)
+    return s.view(b, n), d.view(b, n)
+
+
+def risk_at_world_points(
+    bank, road_idx, near_vertex_idx, x_m, y_m, traffic, half_width_m, cfg: RiskConfig = RiskConfig(), window=48
+):
+    """Rc + Rb [B, N] at world points ``x_m, y_m`` [B, N] (``frenet_of_world_points``), e.g. a bird's-eye grid
+    around the car."""
+    s, d = frenet_of_world_points(bank, road_idx, near_vertex_idx, x_m, y_m, window)
+    return traffic_risk(s, d, traffic, half_width_m, cfg)
 
 
 def bird_eye_grid(x_m, y_m, yaw_rad, rows: int = 64, cols: int = 32, cell_m: float = 1.0, ahead_m=None):

@@ -137,6 +137,9 @@ def test_policy_module_hints_steer_its_plan(env):
     guided.give(gestures.AvoidObstacle(float(ahead[0]), float(ahead[1]), slot=0))
     assert guided.hints.obstacle_on.tolist() == [1.0, 0.0]
     torch.testing.assert_close(guided.hints.obstacle_sd[0, 0], env.drive_state.s_m[0] + 30.0, atol=0.5, rtol=0)
+    field = guided.risk_map(rows=16, cols=8, cell_m=2.0, ahead_m=32.0)
+    assert field.shape == (2, 16, 8)
+    assert field[0, 0:2, 3:5].mean() > field[1, 0:2, 3:5].mean()  # the pointed obstacle 30 m ahead of slot 0
     with pytest.raises(ValueError, match="6"):
         guided.give(gestures.Trajectory(((0.0, 0.0),) * 5))
 
