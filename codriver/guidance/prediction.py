@@ -159,18 +159,29 @@ def build_samples(tracks: dict, cfg: FeatureConfig = FeatureConfig(), grid: Mane
 
 
 def train_classifier(
-    features, labels, epochs: int = 20, batch: int = 256, lr: float = 3e-3, hidden: int = 64, seed: int = 0
+    features,
+    labels,
+    epochs: int = 20,
+    batch: int = 256,
+    lr: float = 3e-3,
+    hidden: int = 64,
+    seed: int = 0,
+    balance: float = 0.5,
 ) -> ManeuverGRU:
-    """A ``ManeuverGRU`` fitted by Adam on cross-entropy over ``epochs`` shuffled passes."""
+    """A ``ManeuverGRU`` fitted by Adam on cross-entropy over ``epochs`` shuffled passes; each class
+    weighs (its frequency)^-``balance`` (0: plain cross-entropy, 0.5: rare lane changes count more)."""
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     model = ManeuverGRU(hidden)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
+    freq = torch.bincount(labels, minlength=N_MANEUVERS).float().clamp(min=1.0) / len(labels)
+    weight = freq**-balance
+    weight = weight / (weight[labels].mean())
     for _ in range(epochs):
         order = torch.randperm(len(labels), generator=gen)
         for start in range(0, len(labels), batch):
             i = order[start : start + batch]
-            loss = nn.functional.cross_entropy(model(features[i]), labels[i])
+            loss = nn.functional.cross_entropy(model(features[i]), labels[i], weight=weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -178,12 +189,16 @@ def train_classifier(
 
 
 def accuracy(predicted: torch.Tensor, labels: torch.Tensor) -> dict:
-    """Exact-class, lateral-class and longitudinal-within-one-bin accuracy."""
-    lat = predicted // N_LONGITUDINAL == labels // N_LONGITUDINAL
+    """Exact-class accuracy, lateral-class accuracy, its balanced form (mean recall of the three lateral
+    classes present: lane changes are rare, so keeping the lane scores high alone) and longitudinal
+    accuracy within one speed bin."""
+    lat_p, lat_y = predicted // N_LONGITUDINAL, labels // N_LONGITUDINAL
+    recalls = [(lat_p[lat_y == c] == c).float().mean() for c in range(3) if (lat_y == c).any()]
     lon = (predicted % N_LONGITUDINAL - labels % N_LONGITUDINAL).abs() <= 1
     return {
         "exact": (predicted == labels).float().mean().item(),
-        "lateral": lat.float().mean().item(),
+        "lateral": (lat_p == lat_y).float().mean().item(),
+        "lateral_balanced": torch.stack(recalls).mean().item(),
         "longitudinal_pm1": lon.float().mean().item(),
     }
 
@@ -238,11 +253,13 @@ def main(argv=None) -> None:
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--epochs", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--balance", type=float, default=None, help="class weight exponent (0 = plain)")
     parser.add_argument("--save", default=None, help="write the trained GRU's state_dict here (for the study)")
     args = parser.parse_args(argv)
     train = build_samples(record_traffic("lane_change", args.envs, args.steps, args.seed, heldout=False))
     test = build_samples(record_traffic("lane_change", args.envs, args.steps, args.seed + 1, heldout=True))
-    model = train_classifier(train[0], train[1], epochs=args.epochs, seed=args.seed)
+    balance = {} if args.balance is None else {"balance": args.balance}
+    model = train_classifier(train[0], train[1], epochs=args.epochs, seed=args.seed, **balance)
     with torch.no_grad():
         gru = model(test[0]).argmax(-1)
     majority = torch.bincount(train[1], minlength=N_MANEUVERS).argmax().expand_as(test[1])
