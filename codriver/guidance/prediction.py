@@ -166,7 +166,7 @@ def train_classifier(
     lr: float = 3e-3,
     hidden: int = 64,
     seed: int = 0,
-    balance: float = 0.5,
+    balance: float = 0.0,
 ) -> ManeuverGRU:
     """A ``ManeuverGRU`` fitted by Adam on cross-entropy over ``epochs`` shuffled passes; each class
     weighs (its frequency)^-``balance`` (0: plain cross-entropy, 0.5: rare lane changes count more)."""
