@@ -56,7 +56,7 @@ class MpcConfig:
     temperature: float = 0.1
     """lambda, as a fraction of the spread of the sampled costs (median - min) each step."""
     noise_accel_mps2: float = 1.0
-    noise_steer_rad: float = 0.02
+    noise_steer_rad: float = 0.01
     noise_correlation: float = 0.8
     """AR(1) correlation of the sampled noise between steps (smooth candidate inputs)."""
     accel_bounds_mps2: tuple = (-6.0, 2.5)
@@ -70,8 +70,8 @@ class MpcConfig:
     q_intention: float = 5.0
     q_speed: float = 0.2
     q_heading: float = 5.0
-    q_jerk: float = 0.002
-    q_steer_rate: float = 0.5
+    q_jerk: float = 0.01
+    q_steer_rate: float = 2.0
     speed_step_mps: float = 3.0
     """A SpeedUp / SlowDown gesture moves v_goal by this."""
     accel_per_throttle_mps2: float = 3.0

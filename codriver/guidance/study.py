@@ -38,7 +38,7 @@ METRICS = tuple(PAPER_TABLE_I)
 class ManualDriverConfig:
     """The simulated manual drivers: each slot draws a reaction lag and steering / pedal noise levels."""
 
-    lag_steps: tuple = (2, 6)
+    lag_steps: tuple = (1, 3)
     """[min, max] control steps between what the driver decides and what reaches the car."""
     steer_noise: tuple = (0.01, 0.05)
     pedal_noise: tuple = (0.02, 0.08)
