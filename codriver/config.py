@@ -14,7 +14,7 @@ schemas:
 | ``network`` | ``network`` | ``codriver.networks.NetworkSpec`` |
 | ``collector`` | ``collector`` | ``codriver.collectors.factory.CollectorSpec`` |
 | ``logger`` | ``mcap_logger``, ``no_logger`` | a ``torchrl`` ``Logger`` or ``None`` |
-| ``human`` | ``no_human``, ``simulated_human`` | a human source for guided algorithms |
+| ``human`` | ``no_human``, ``simulated_human``, ``window_human`` | a human source for guided algorithms |
 
 Each default is stated once: ``network`` and ``collector`` are their classes (dataclasses) with a
 ``_target_``, as the env schemas are the scenario configs; the loss and human schemas are generated
@@ -45,6 +45,7 @@ from codriver.envs.config import LaneChangeConfig, OvertakeConfig, RaceConfig, T
 from codriver.envs.presets import hydra_nodes
 from codriver.logger.progress import TrainProgress
 from codriver.networks import NetworkSpec
+from codriver.window.humans import TrainingHuman
 
 _PLAIN_TYPES = (bool, int, float, str)
 
@@ -243,6 +244,8 @@ SimulatedHumanSchema = signature_schema(
 )
 """``codriver.collectors.humans.SimulatedHuman`` around the env's autopilot (the expert, the action
 spec and the seed are given at run time)."""
+WindowHumanSchema = signature_schema(TrainingHuman, module=__name__, partial=True, exclude=("action_spec", "seed"))
+"""``codriver.window.humans.TrainingHuman``: a person in a live window (``human=keyboard``, ``human=wheel``)."""
 
 
 @dataclass
@@ -359,6 +362,7 @@ _SCHEMAS: list[tuple[str | None, str, type]] = [
     ("logger", "no_logger", NoLoggerSchema),
     ("human", "no_human", NoHumanSchema),
     ("human", "simulated_human", SimulatedHumanSchema),
+    ("human", "window_human", WindowHumanSchema),
 ]
 
 

@@ -111,8 +111,12 @@ def _small_demos(algo: str) -> list[str]:
 LOGGER_FILES = {"mcap": "run.mcap", "csv": "csv/scalars/train/x.csv", "tensorboard": "tensorboard"}
 
 
+WINDOW_HUMANS = ("keyboard", "wheel")
+"""Human options that open a pygame window (the [human] extra; tests/window skips without it)."""
+
+
 @pytest.mark.parametrize("group", ["network", "collector", "logger", "human"])
-def test_group_options_instantiate(group, tmp_path):
+def test_group_options_instantiate(group, tmp_path, monkeypatch):
     algo = "td3" if group == "human" else "ppo"
     for option in OPTIONS[group]:
         logger = [f"logger.log_dir={tmp_path}"] if group == "logger" and option != "none" else ["logger=none"]
@@ -134,6 +138,11 @@ def test_group_options_instantiate(group, tmp_path):
             logger.log_scalar("train/x", 1.0, step=0)
             logger.shutdown()
             assert (tmp_path / LOGGER_FILES[option]).exists()
+        elif option in WINDOW_HUMANS:
+            if importlib.util.find_spec("pygame") is None:
+                continue
+            monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+            _build(cfg, tmp_path).human.window.close()
         else:
             _build(cfg, tmp_path)
 

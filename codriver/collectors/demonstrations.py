@@ -27,6 +27,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 import codriver
+from codriver.collectors.demonstration_stream import is_demonstration_stream, load_demonstration_stream
 from codriver.keys import INFO
 
 DATA_DIR = "data"
@@ -90,8 +91,12 @@ def save_demonstrations(demos: TensorDictBase, path: str | Path, metadata: Mappi
 
 def load_demonstrations(path: str | Path) -> tuple[TensorDict, dict]:
     """Load a demonstration set written by ``save_demonstrations``: (memory-mapped TensorDict,
-    metadata). A missing or damaged set raises an error that names the path."""
+    metadata). A demonstration stream (``demonstration_stream``: a person's session written as it
+    happened) loads as its complete rows, [N]. A missing or damaged set raises an error that names
+    the path."""
     path = Path(path)
+    if is_demonstration_stream(path):
+        return load_demonstration_stream(path)
     if not path.is_dir():
         raise FileNotFoundError(f"load_demonstrations: no demonstration set at {path}")
     metadata_file, data_dir = path / METADATA_FILE, path / DATA_DIR

@@ -65,6 +65,8 @@ hydra:
         logger=none              no log file; the console progress stays
         human=none               nobody guides the agent (guided algorithms switch it to simulated)
         human=simulated          scripted human: the autopilot takes over when the agent deviates
+        human=keyboard           you, at the keyboard in a live window, paced to real time (codriver[human])
+        human=wheel              you, at a steering wheel with pedals in a live window (codriver[human])
         scale=full               the chosen groups' sizes as they are
         scale=smoke              seconds-long runs of any algo: small batches, evaluations, road banks
         hydra/launcher=basic     Hydra's sequential launcher (with -m: one job after the other)

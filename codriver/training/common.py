@@ -215,6 +215,9 @@ class Trainer(abc.ABC):
         """Train to ``total_frames`` (or ``max_wall_s``); returns the last evaluation's metrics."""
         cfg = self.cfg
         self.logger = logger
+        attach = getattr(self.human, "attach_run", None)
+        if attach is not None:  # a person in the loop: their actions go to the run's log as they happen
+            attach(logger=logger, obs_norm=self.obs_norm, run_dir=self.run_dir)
         progress = TrainProgress(
             self.total_frames,
             enabled=cfg.progress.enabled,

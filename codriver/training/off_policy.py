@@ -14,6 +14,7 @@ box (human guidance, when there is one, still applies) and no update runs.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import torch
@@ -81,6 +82,14 @@ class OffPolicyTrainer(Trainer):
         self._policy = self.warmup if self.human is None else self.guided(self.warmup)
         self.buffer = replay_buffer(algo.buffer_size, algo.batch_size, self.device)
         self.value_updates = 0
+        self._sums: dict[str, torch.Tensor] = {}
+        self._counts: dict[str, int] = {}
+        window = getattr(self.human, "window", None)
+        self.realtime = window is not None and hasattr(window, "idle")
+        self.pending_updates = 0
+        self.update_s = 0.0
+        if self.realtime:  # a person drives: the learner runs between frames (learn_until)
+            window.idle = self.learn_until
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
 
@@ -128,27 +137,55 @@ class OffPolicyTrainer(Trainer):
         metrics: dict[str, float] = {"sigma": float(self.noise.sigma), "buffer": float(len(self.buffer))}
         if warm or len(self.buffer) < algo.batch_size:
             return metrics
-        sums: dict[str, torch.Tensor] = {}
-        actor_updates = 0
+        if self.realtime:  # owed now, run in the window's idle time (learn_until)
+            self.pending_updates += algo.updates_per_batch
+            metrics["pending_updates"] = float(self.pending_updates)
+            metrics.update(self._drain_sums())
+            return metrics
         for _ in range(algo.updates_per_batch):
-            sample = self.buffer.sample()
-            loss_q, _ = self.loss.value_loss(sample)
-            self._step("loss_qvalue", loss_q)
-            self.value_updates += 1
-            sums["loss_qvalue"] = sums.get("loss_qvalue", 0.0) + loss_q.detach()
-            if self.loss.actor_update_due(self.value_updates):
-                loss_a, meta = self.loss.actor_loss(sample)
-                self._step("loss_actor", loss_a)
-                self.loss.target_updater.step()
-                actor_updates += 1
-                sums["loss_actor"] = sums.get("loss_actor", 0.0) + loss_a.detach()
-                for key, value in meta.items():
-                    if torch.is_tensor(value) and value.numel() == 1:
-                        sums[key] = sums.get(key, 0.0) + value.detach().float()
-        for key, value in sums.items():
-            n = algo.updates_per_batch if key == "loss_qvalue" else max(actor_updates, 1)
-            metrics[key] = float(value) / n
+            self.gradient_step()
+        metrics.update(self._drain_sums())
         return metrics
+
+    def gradient_step(self) -> None:
+        """One critic update on a replay sample and, when due, one actor and target update; the
+        losses add to the sums the next ``update`` reports."""
+        sums = self._sums
+        sample = self.buffer.sample()
+        loss_q, _ = self.loss.value_loss(sample)
+        self._step("loss_qvalue", loss_q)
+        self.value_updates += 1
+        sums["loss_qvalue"] = sums.get("loss_qvalue", 0.0) + loss_q.detach()
+        self._counts["loss_qvalue"] = self._counts.get("loss_qvalue", 0) + 1
+        if self.loss.actor_update_due(self.value_updates):
+            loss_a, meta = self.loss.actor_loss(sample)
+            self._step("loss_actor", loss_a)
+            self.loss.target_updater.step()
+            self._counts["actor"] = self._counts.get("actor", 0) + 1
+            sums["loss_actor"] = sums.get("loss_actor", 0.0) + loss_a.detach()
+            for key, value in meta.items():
+                if torch.is_tensor(value) and value.numel() == 1:
+                    sums[key] = sums.get(key, 0.0) + value.detach().float()
+
+    def learn_until(self, deadline_s: float) -> None:
+        """Run owed updates while one more fits before ``deadline_s`` (``time.monotonic``), by the
+        running mean duration of an update: the learner works between a person's frames."""
+        while self.pending_updates > 0 and time.monotonic() + self.update_s < deadline_s:
+            t0 = time.monotonic()
+            with torch.enable_grad():  # called from inside the collector's no-grad step
+                self.gradient_step()
+            self.pending_updates -= 1
+            self.update_s += 0.2 * (time.monotonic() - t0 - self.update_s)
+
+    def _drain_sums(self) -> dict[str, float]:
+        """Mean losses since the last report (critic losses per critic update, the rest per actor update)."""
+        q_updates, actor_updates = self._counts.get("loss_qvalue", 0), self._counts.get("actor", 0)
+        means = {
+            key: float(value) / (q_updates if key == "loss_qvalue" else max(actor_updates, 1))
+            for key, value in self._sums.items()
+        }
+        self._sums, self._counts = {}, {}
+        return means
 
     def _restart_env(self) -> None:
         super()._restart_env()

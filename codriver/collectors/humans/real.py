@@ -66,6 +66,10 @@ class Rate:
         self.overruns = 0
         self._deadline: float | None = None
 
+    def remaining_s(self) -> float:
+        """Seconds left until the next tick (0 before the first ``wait`` and once it is due)."""
+        return 0.0 if self._deadline is None else max(self._deadline - self.clock(), 0.0)
+
     def wait(self) -> None:
         now = self.clock()
         if self._deadline is None:

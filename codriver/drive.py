@@ -1,0 +1,138 @@
+"""codriver-drive: drive a scenario yourself in a live window, alone or guiding a policy.
+
+    codriver-drive env=overtake                           # you drive (keyboard: arrows / WASD, space toggles)
+    codriver-drive env=overtake policy=autopilot          # the autopilot drives; take over at will
+    codriver-drive env=overtake policy=outputs/<run>      # a trained policy (run dir, .pt file or pretrained)
+    codriver-drive env=race human=wheel                   # a steering wheel with pedals (or human=gamepad)
+
+Whoever drives, holding a driving key (or moving the wheel, pressing a pedal) hands control to the
+person (Hug-DRL eq. 2); the heads-up line says who drives. Every step of the person's slot is
+written as it happens to ``record`` (a demonstration stream, see
+``codriver.collectors.demonstration_stream``). Escape or closing the window ends the session.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
+
+import torch
+from omegaconf import OmegaConf
+from torchrl.envs import ExplorationType, set_exploration_type
+
+from codriver.collectors.guidance import HumanGuidance, NeutralPolicy
+from codriver.eval.cli import parse_command_line
+from codriver.keys import DONE, NEXT
+
+PROG = "codriver-drive"
+EXAMPLE = "codriver-drive env=overtake policy=autopilot"
+
+
+@dataclass
+class DriveArgs:
+    """``codriver-drive`` keys: ``env`` the scenario (its ``preset``, ``env_overrides`` for any field;
+    with a trained ``policy`` the run's own env), ``policy`` none (you drive alone), ``autopilot``
+    or a checkpoint as ``codriver-eval`` takes it (``which`` best or last), ``human`` the input,
+    ``episodes`` / ``max_steps`` when to stop (0: when the window closes), ``record`` the directory
+    of the demonstration streams (null: none)."""
+
+    env: str = "overtake"
+    policy: Optional[str] = None
+    which: str = "best"
+    human: str = "keyboard"
+    preset: Optional[str] = "train"
+    env_overrides: Dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    episodes: int = 0
+    max_steps: int = 0
+    size_px: int = 640
+    view_m: float = 120.0
+    record: Optional[str] = "demonstrations"
+    driver: str = "person"
+
+
+def session_env_and_policy(args: DriveArgs):
+    """(env with one slot, the TensorDict policy that drives it, and its name) for ``args``."""
+    from codriver.collectors.humans.experts import AutopilotExpert
+    from codriver.envs import make_env
+
+    if args.policy not in (None, "autopilot"):
+        from codriver.eval.evaluate import build_policy, evaluation_env, load_run
+
+        run_cfg, state = load_run(args.policy, args.which)
+        if run_cfg.env.scenario != args.env:
+            raise ValueError(f"policy={args.policy}: trained on env={run_cfg.env.scenario}, not env={args.env}")
+        cfg = OmegaConf.create(
+            {
+                "env": None,
+                "episodes": 1,
+                "seed": args.seed,
+                "heldout": True,
+                "track": None,
+                "env_overrides": {"compile": False, **args.env_overrides},
+            }
+        )
+        env = evaluation_env(cfg, run_cfg, state, torch.device("cpu"))
+        obs_dim = int(env.observation_spec["observation"].shape[-1])
+        policy = build_policy(run_cfg, state, obs_dim, env.action_spec_unbatched, torch.device("cpu"))
+        return env, policy, f"policy {args.policy}", state["obs_norm"]
+    env = make_env(args.env, batch_size=1, seed=args.seed, preset=args.preset, compile=False, **args.env_overrides)
+    if args.policy == "autopilot":
+        return env, AutopilotExpert(env).policy, "autopilot", None
+    return env, NeutralPolicy(env.action_spec_unbatched), "nobody", None
+
+
+def drive(env, policy, human, *, episodes: int = 0, max_steps: int = 0) -> dict:
+    """Step ``policy`` guided by ``human`` (a ``LiveHuman``) in the one-slot ``env`` until the window
+    closes, ``episodes`` episodes ended or ``max_steps`` steps ran (0: no limit); the session's
+    counts."""
+    guided = HumanGuidance(policy, human, action_spec=env.action_spec_unbatched)
+    window = human.window
+    td = env.reset()
+    steps = ended = human_steps = 0
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        while not window.closed:
+            step, td = env.step_and_maybe_reset(guided(td))
+            window.applied()
+            steps += 1
+            human_steps += int(step.get(("human", "intervene"))[0, 0])
+            ended += int(step.get((NEXT, DONE))[0, 0])
+            if (episodes and ended >= episodes) or (max_steps and steps >= max_steps):
+                break
+    return {"steps": steps, "episodes": ended, "human_steps": human_steps, "interventions": window.interventions}
+
+
+def main(argv=None) -> int:
+    from codriver.window.humans import live_human
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_command_line(
+        argv, DriveArgs, prog=PROG, positional="env", usage=__doc__ + "\n" + DriveArgs.__doc__, example=EXAMPLE
+    )
+    torch.set_num_threads(1)
+    env, policy, driver_name, obs_norm = session_env_and_policy(args)
+    human = live_human(
+        args.human,
+        env,
+        demonstrations_dir=args.record,
+        driver=args.driver,
+        size_px=args.size_px,
+        view_m=args.view_m,
+        title=f"{PROG}: {args.env}, {driver_name} drives, {args.human}",
+    )
+    human.attach_run(obs_norm=obs_norm)
+    try:
+        result = drive(env, policy, human, episodes=args.episodes, max_steps=args.max_steps)
+    finally:
+        human.window.close()
+    where = f"; recorded {human.record.rows} steps in {human.record.path}" if human.record is not None else ""
+    print(
+        f"{PROG}: {result['steps']} steps, {result['episodes']} episodes, you drove {result['human_steps']} "
+        f"steps ({result['interventions']} interventions), {human.window.rate.overruns} late ticks{where}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
