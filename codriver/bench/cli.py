@@ -1,5 +1,6 @@
 """codriver-bench: throughput benchmarks (``env``: the batched env against highway-env; ``ppo``: the
-PPO loop against Stable-Baselines3 on the same env)."""
+PPO loop against Stable-Baselines3 on the same env; ``render``: the scene renderers and the live
+window's frame rate and input latency)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import json
 
 from codriver.bench import env as env_bench
 from codriver.bench import ppo as ppo_bench
+from codriver.bench import render as render_bench
 
 
 def main(argv=None) -> None:
@@ -29,9 +31,13 @@ def main(argv=None) -> None:
     env.add_argument("--no-eager", action="store_true")
     env.add_argument("--no-peer", action="store_true", help="skip highway-env")
     ppo_bench.add_arguments(sub.add_parser("ppo", help=ppo_bench.HELP))
+    render_bench.add_arguments(sub.add_parser("render", help=render_bench.HELP))
     args = parser.parse_args(argv)
     if args.command == "ppo":
         ppo_bench.run(args)
+        return
+    if args.command == "render":
+        render_bench.run(args)
         return
     report = env_bench.run_env_bench(args)
     if args.json:

@@ -160,6 +160,13 @@ class SceneRenderer:
             [(xy_m[..., 0] - center_m[0]) * self.ppm + half, (center_m[1] - xy_m[..., 1]) * self.ppm + half], -1
         )
 
+    def to_world(self, col_row: np.ndarray, center_m) -> np.ndarray:
+        """[..., 2] world points of screen (col, row) coordinates [..., 2] (the inverse of ``to_screen``)."""
+        half = self.size_px / 2 - 0.5
+        return np.stack(
+            [center_m[0] + (col_row[..., 0] - half) / self.ppm, center_m[1] - (col_row[..., 1] - half) / self.ppm], -1
+        )
+
     def draw(self, surface, slot: int = 0, origin_px: tuple[int, int] = (0, 0)) -> None:
         """Draw the scene of env slot ``slot`` with its top-left corner at ``origin_px`` of ``surface``."""
         pg, env = self.pygame, self.env

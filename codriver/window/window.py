@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from codriver.collectors.humans.real import Rate
@@ -31,10 +32,11 @@ KMH_PER_MPS = 3.6
 @dataclass
 class TickTimes:
     """Monotonic times (s) of one control tick: frame shown, events read, and (set by the drive
-    loop once the env has stepped) the action applied."""
+    loop once the env has stepped) the action applied; ``inputs``: key and axis events read."""
 
     shown_s: float
     polled_s: float
+    inputs: int = 0
     applied_s: float | None = None
 
 
@@ -48,9 +50,12 @@ class DriveWindow:
         title: the window caption.
         max_ticks_kept: how many ``TickTimes`` are kept (the oldest go first).
 
-    ``keys`` is the set of driving inputs' consumer: ``on_key(name, pressed)``; ``axes`` the last
-    value of each joystick axis; ``driver(tick) -> (label, in_control)`` supplies the heads-up's
-    first field. ``closed`` turns True when the window is closed or Escape is pressed.
+    Hooks: ``on_key(name, pressed)`` consumes the keys; ``axes`` holds the last value of each
+    joystick axis; ``driver() -> (label, in_control)`` supplies the heads-up's first field;
+    ``idle(deadline_s)`` gets the rest of each tick; ``on_point(x_m, y_m, button)`` receives mouse
+    clicks as world points (for pointing interfaces: an obstacle, a destination); ``status`` is
+    appended to the heads-up line. ``closed`` turns True when the window is closed or Escape is
+    pressed.
     """
 
     def __init__(
@@ -82,6 +87,7 @@ class DriveWindow:
         self.on_key: Callable[[str, bool], None] | None = None
         self.driver: Callable[[], tuple[str, bool]] = lambda: ("agent", False)
         self.idle: Callable[[float], None] | None = None
+        self.on_point: Callable[[float, float, int], None] | None = None
         self.ticks: list[TickTimes] = []
         self.max_ticks_kept = max_ticks_kept
         self.steps = 0
@@ -97,10 +103,10 @@ class DriveWindow:
         if self.idle is not None:
             self.idle(time.monotonic() + self.rate.remaining_s())
         self.rate.wait()
-        self.poll()
+        inputs = self.poll()
         if len(self.ticks) >= self.max_ticks_kept:
             del self.ticks[: len(self.ticks) // 2]
-        self.ticks.append(TickTimes(shown_s=shown_s, polled_s=time.monotonic()))
+        self.ticks.append(TickTimes(shown_s=shown_s, polled_s=time.monotonic(), inputs=inputs))
         self.steps += 1
 
     def applied(self) -> None:
@@ -132,20 +138,35 @@ class DriveWindow:
         )
         return f"{line} | {self.status}" if self.status else line
 
-    def poll(self) -> None:
-        """Hand the queued key and joystick events to ``on_key`` / ``axes``; notice closing."""
+    def poll(self) -> int:
+        """Hand the queued key and joystick events to ``on_key`` / ``axes``, clicks to ``on_point``;
+        notice closing. Returns how many key and axis events were read."""
         pg = self.pygame
+        inputs = 0
         for event in pg.event.get():
             if event.type == pg.QUIT or (event.type == pg.KEYDOWN and event.key == pg.K_ESCAPE):
                 self.closed = True
             elif event.type in (pg.KEYDOWN, pg.KEYUP) and self.on_key is not None:
                 name = pg.key.name(event.key)
                 self.on_key(KEY_NAMES.get(name, name), event.type == pg.KEYDOWN)
+                inputs += 1
             elif event.type == pg.JOYAXISMOTION:
                 self.axes[event.axis] = float(event.value)
+                inputs += 1
+            elif event.type == pg.MOUSEBUTTONDOWN and self.on_point is not None:
+                self.on_point(*self.scene_point(event.pos), event.button)
             elif event.type == pg.JOYDEVICEADDED:
                 joystick = pg.joystick.Joystick(event.device_index)
                 self.joysticks[joystick.get_instance_id()] = joystick
+
+        return inputs
+
+    def scene_point(self, pos_px: tuple[int, int]) -> tuple[float, float]:
+        """The world point (x_m, y_m) under window pixel ``pos_px`` (the scene is below the heads-up line)."""
+        car = self.env.drive_state.vehicle
+        center = (float(car.x_m[self.slot]), float(car.y_m[self.slot]))
+        x_m, y_m = self.scene.to_world(np.array([pos_px[0], pos_px[1] - HUD_PX], dtype=np.float64), center)
+        return float(x_m), float(y_m)
 
     def read_axes(self, count: int) -> list[float]:
         """The last value of axes 0..count-1 (0 for an axis that has not moved yet)."""

@@ -59,3 +59,16 @@ def test_road_tiles_are_drawn_once():
     assert 1 <= drawn <= 4  # a 256 px view overlaps at most 2 x 2 tiles of 256 px
     np.testing.assert_array_equal(renderer.render(), first)
     assert renderer.tiles_drawn == drawn
+
+
+def test_screen_and_world_mappings_are_inverse():
+    env = make_env("race", batch_size=1, compile=False, track="sprint")
+    env.reset()
+    renderer = SceneRenderer(env, size_px=200, view_m=50.0)
+    center = (12.0, -3.0)
+    points = np.array([[12.0, -3.0], [20.0, 5.0], [-1.5, 7.25]])
+    screen = renderer.to_screen(points, center)
+    np.testing.assert_allclose(screen[0], [99.5, 99.5])  # render_rgb's pixel centres: the car between 4 pixels
+    row, col = world_to_pixel(points[:, 0], points[:, 1], center, 200, 50.0)
+    np.testing.assert_allclose(screen, np.stack([col, row], -1))
+    np.testing.assert_allclose(renderer.to_world(screen, center), points)
