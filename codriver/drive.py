@@ -77,7 +77,7 @@ def session_env_and_policy(args: DriveArgs):
         obs_dim = int(env.observation_spec["observation"].shape[-1])
         policy = build_policy(run_cfg, state, obs_dim, env.action_spec_unbatched, torch.device("cpu"))
         return env, policy, f"policy {args.policy}", state["obs_norm"]
-    fields = {"compile": False, **args.env_overrides}  # env_overrides.compile=true: slow to start, faster steps
+    fields = {"compile": False, **args.env_overrides}  # env_overrides.compile=true compiles the step
     env = make_env(args.env, batch_size=1, seed=args.seed, preset=args.preset, **fields)
     if args.policy == "autopilot":
         return env, AutopilotExpert(env).policy, "autopilot", None
