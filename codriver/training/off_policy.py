@@ -155,9 +155,12 @@ class OffPolicyTrainer(Trainer):
         algo = self.cfg.algo
         return self.buffer.sample().reshape(algo.updates_per_batch, algo.batch_size)
 
-    def gradient_step(self, sample: TensorDictBase) -> None:
-        """One critic update on the replay ``sample`` and, when due, one actor and target update;
-        the losses add to the sums the next ``update`` reports."""
+    def gradient_step(self, sample: TensorDictBase | None = None) -> None:
+        """One critic update on the replay ``sample`` (by default a fresh one of ``batch_size``
+        rows) and, when due, one actor and target update; the losses add to the sums the next
+        ``update`` reports."""
+        if sample is None:
+            sample = self.buffer.sample(self.cfg.algo.batch_size)
         sums = self._sums
         loss_q, _ = self.loss.value_loss(sample)
         self._step("loss_qvalue", loss_q)
@@ -180,7 +183,7 @@ class OffPolicyTrainer(Trainer):
         while self.pending_updates > 0 and time.monotonic() + self.update_s < deadline_s:
             t0 = time.monotonic()
             with torch.enable_grad():  # called from inside the collector's no-grad step
-                self.gradient_step(self.buffer.sample(self.cfg.algo.batch_size))
+                self.gradient_step()
             self.pending_updates -= 1
             self.update_s += 0.2 * (time.monotonic() - t0 - self.update_s)
 
