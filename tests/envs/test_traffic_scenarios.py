@@ -175,3 +175,27 @@ def test_render_draws_lane_lines_and_the_parked_cars_where_they_are():
     rows = np.argwhere((img == np.array(MARKING, dtype=np.uint8)).all(-1))[:, 0]
     want_row, _ = world_to_pixel(0.0, 0.0, center, 300, 200.0)
     assert len(rows) > 20 and np.abs(rows - want_row).max() <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["lane_change", "overtake"])
+def test_compiled_traffic_env_matches_eager_through_resets(scenario):
+    """compile=True: the traffic scenarios' step (IDM, MOBIL, neighbours, collisions), observation
+    and reset rows compiled whole agree with the eager env over 1 s episodes with resets."""
+    kw = dict(batch_size=4, max_time_s=1.0, traffic={"max_vehicles": 6}, **SMALL)
+    gen = torch.Generator().manual_seed(0)
+    actions = torch.rand(24, 4, len(make_env(scenario, **kw).action_names), generator=gen) * 2 - 1
+
+    def run(env):
+        td, out = env.reset(), []
+        for a in actions:
+            td["action"] = a
+            step, td = env.step_and_maybe_reset(td)
+            out.append(step)
+        return torch.stack(out, 1)
+
+    eager, compiled = run(make_env(scenario, **kw)), run(make_env(scenario, compile=True, **kw))
+    assert compiled["next", "done"].sum() >= 4
+    torch.testing.assert_close(compiled["next", "observation"], eager["next", "observation"], rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(compiled["next", "reward"], eager["next", "reward"], rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(compiled["next", "info", "outcome"], eager["next", "info", "outcome"])

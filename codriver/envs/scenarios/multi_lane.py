@@ -267,8 +267,9 @@ class MultiLaneScenario(Scenario):
                 columns.append(torch.where(exists, gap / cfg.gap_range_m, 0.0))
         return torch.stack(columns, -1)
 
-    def info(self, drive: DriveState, task: LaneTaskState) -> dict:
-        facts = self.lane_facts(drive, task.traffic)
+    def info(self, drive: DriveState, task: LaneTaskState, facts: dict | None = None) -> dict:
+        """The step's facts (module docstring); ``facts``: ``lane_facts(drive, task.traffic)`` if already at hand."""
+        facts = self.lane_facts(drive, task.traffic) if facts is None else facts
         outcome = task.outcome
         return {
             **self.common_info(drive),
@@ -330,4 +331,4 @@ class MultiLaneScenario(Scenario):
         new.episode_return = drive.episode_return + reward
         terminated = collision | off_road
         truncated = (reached_end | time_limit) & ~terminated
-        return new, task, StepResult(reward, terms, self.info(new, task), terminated, truncated)
+        return new, task, StepResult(reward, terms, self.info(new, task, facts), terminated, truncated)
