@@ -71,9 +71,12 @@ def peer_stepper(scenario: str, seed: int = 0):
 class DrivingCase:
     """One benchmarked env: ``scenario`` at batch ``batch``, eager or compiled, stepped through
     ``step_and_maybe_reset`` with 8 fixed random action batches in turn. Building it compiles
-    and warms the step (``setup_and_compile_s``); ``step()`` returns the env-steps it did (B)."""
+    and warms the step (``warmup`` steps; ``setup_and_compile_s``); ``step()`` returns the env-steps
+    it did (B)."""
 
-    def __init__(self, scenario: str, batch: int, compiled: bool, device: str, seed: int = 0, **overrides):
+    def __init__(
+        self, scenario: str, batch: int, compiled: bool, device: str, seed: int = 0, warmup: int = 3, **overrides
+    ):
         from codriver.envs import make_env
 
         t0 = time.perf_counter()
@@ -86,7 +89,7 @@ class DrivingCase:
         self.actions = [(low + (high - low) * torch.rand(batch, len(low), generator=gen)).to(device) for _ in range(8)]
         self._sync = torch.cuda.synchronize if str(device).startswith("cuda") else (lambda: None)
         self._td, self._k, self.dones = self.env.reset(), 0, torch.zeros((), dtype=torch.int64, device=device)
-        for _ in range(3):  # compiles the step and the (dynamic-shape) reset
+        for _ in range(warmup):  # compiles the step and the (dynamic-shape) reset
             self.step()
         self.setup_and_compile_s = time.perf_counter() - t0
         self.dones.zero_()

@@ -17,8 +17,8 @@ import sys
 
 import torch
 
-STEPS = 3
-"""Steps (with resets) taken after the reset before the peak is read."""
+STEPS = 2
+"""Steps (``step_and_maybe_reset``) taken after the first reset before the peak is read."""
 
 
 def _peak_rss_bytes() -> int:
@@ -40,7 +40,7 @@ def measure(scenario: str, batch: int, device: str = "cpu", **overrides) -> dict
     before = _peak_rss_bytes()
     if str(device).startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()
-    case = DrivingCase(scenario, batch, False, device, **overrides)
+    case = DrivingCase(scenario, batch, False, device, warmup=0, **overrides)
     for _ in range(STEPS):
         case.step()
     peak = _peak_rss_bytes()

@@ -39,9 +39,23 @@ def _guard_filter(entries) -> list[bool]:
     return ["_TENSORCLASS_MEMO" not in entry.name for entry in entries]
 
 
-def _compile(fn, *, dynamic: bool, options: dict | None = None):
+def _compile(fn, *, dynamic: bool | None, options: dict | None = None):
     options = {**(options or {}), "guard_filter_fn": _guard_filter}
     return torch.compile(fn, fullgraph=True, dynamic=dynamic, options=options)
+
+
+def _compile_rows(fn, options: dict | None = None):
+    """``fn(stream, episode)`` compiled with only the row count (dim 0 of both) symbolic, so one
+    graph serves any number of reset rows. ``dynamic=True`` made every size symbolic, the road
+    bank's and the sensors' too, and tracing lane_change's reset (K = 20) took twice as long."""
+    compiled = _compile(fn, dynamic=None, options=options)
+
+    def call(stream, episode):
+        torch._dynamo.maybe_mark_dynamic(stream, 0)
+        torch._dynamo.maybe_mark_dynamic(episode, 0)
+        return compiled(stream, episode)
+
+    return call
 
 
 class DrivingEnv(EnvBase):
@@ -104,7 +118,7 @@ class DrivingEnv(EnvBase):
         if compile_step:
             self._step_fn = _compile(scenario.step, dynamic=False)
             self._observe_fn = _compile(scenario.observe, dynamic=False, options=SENSOR_INDUCTOR_OPTIONS)
-            self._reset_fn = _compile(self._reset_rows, dynamic=True, options=SENSOR_INDUCTOR_OPTIONS)
+            self._reset_fn = _compile_rows(self._reset_rows, options=SENSOR_INDUCTOR_OPTIONS)
         self._drive, self._task, obs, info = self._reset_rows(self._streams, self._episode)
         self._obs, self._info = obs, info
 
