@@ -68,7 +68,7 @@ def test_gpu_bench_plumbing_on_cpu(tmp_path):
     report = _run(
         tmp_path,
         ["gpu", "--device", "cpu", "--scenarios", "race", *TINY[:6], "--threads", "1", "--no-compile"]
-        + ["--memory-batch", "4", "--ppo-num-envs", "4", "--ppo-steps", "8", "--ppo-iterations", "1"],
+        + ["--memory-batch", "4", "--ppo-num-envs", "4", "--ppo-steps", "8", "--ppo-rounds", "1"],
     )
     assert report["device"] == "cpu"
     env = report["env"]["race"]

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true", help="eager only (env and PPO)")
     parser.add_argument("--ppo-num-envs", type=int, default=PPO_NUM_ENVS, help="0: skip the PPO benchmark")
     parser.add_argument("--ppo-steps", type=int, default=32, help="T: steps per env per rollout")
-    parser.add_argument("--ppo-iterations", type=int, default=3)
+    parser.add_argument("--ppo-rounds", type=int, default=3, help="interleaved PPO rounds against SB3")
     parser.add_argument("--json", default=None, help="also write every figure to this JSON file")
 
 
@@ -69,7 +69,13 @@ def run_gpu_bench(args) -> dict:
         ppo_args = _parse(
             ppo_bench.add_arguments,
             ["--num-envs", str(args.ppo_num_envs), "--steps", str(args.ppo_steps)]
-            + ["--iterations", str(args.ppo_iterations), "--no-compile" if args.no_compile else "--compile"]
+            + [
+                "--rounds",
+                str(args.ppo_rounds),
+                "--slice-s",
+                str(args.slice_seconds),
+                "--no-compile" if args.no_compile else "--compile",
+            ]
             + common,
         )
         print(f"== PPO benchmark: B = {args.ppo_num_envs} on {device}", flush=True)
