@@ -52,7 +52,7 @@ hydra:
         algo=hug_td3             Hug-DRL: TD3 with real-time human guidance (Wu et al. eqs. 8-9)
         algo=iarl_td3            IA-RL: TD3 with a constant imitation weight on human-guided samples
         algo=hirl_td3            HI-RL: TD3 on the executed actions, -10 reward at each intervention
-        algo=bc                  behavioural cloning of the autopilot's (or saved) demonstrations
+        algo=bc                  behavioural cloning of the scenario expert's (or saved) demonstrations
         algo=gail_ppo            GAIL discriminator + PPO on extrinsic + GAIL reward (thesis)
         network=fast             two 128-wide tanh layers per network, initial action std 0.37
         network=lane_change      separate actor and critic MLPs 500-300-100, tanh (lane-change paper)
@@ -64,7 +64,7 @@ hydra:
         logger=tensorboard       TorchRL's TensorboardLogger (pip install "codriver[tensorboard]")
         logger=none              no log file; the console progress stays
         human=none               nobody guides the agent (guided algorithms switch it to simulated)
-        human=simulated          scripted human: the autopilot takes over when the agent deviates
+        human=simulated          scripted human: the scenario's expert takes over when the agent deviates
         scale=full               the chosen groups' sizes as they are
         scale=smoke              seconds-long runs of any algo: small batches, evaluations, road banks
         hydra/launcher=basic     Hydra's sequential launcher (with -m: one job after the other)

@@ -31,7 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
 
-from codriver.collectors.humans.experts import AutopilotExpert
+from codriver.collectors.humans.experts import scenario_expert
 from codriver.config import resolve_device
 from codriver.envs.transforms import wrap_env
 from codriver.eval.metrics import (
@@ -110,10 +110,11 @@ class Trainer(abc.ABC):
         return instantiate(self.cfg.env, device=str(self.device), **overrides)
 
     def make_human(self):
-        """The human source of ``cfg.human`` around the env's autopilot, or None (``human=none``)."""
+        """The human source of ``cfg.human`` around the scenario's expert (``scenario_expert``), or None
+        (``human=none``)."""
         if self.cfg.human is None or self.cfg.human.get("_target_") is None:
             return None
-        self.expert = AutopilotExpert(self.env)
+        self.expert = scenario_expert(self.env)
         return instantiate(self.cfg.human)(
             expert=self.expert, action_spec=self.action_spec, seed=derived_seed(self.cfg.seed, "human")
         )

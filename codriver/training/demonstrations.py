@@ -2,7 +2,7 @@
 
 ``algo.demonstrations.path`` names a set written by ``codriver.collectors.demonstrations``;
 without one, ``frames`` frames are recorded on the training roads by the env's expert
-(``source: autopilot``) into ``<run dir>/demonstrations``. Demonstrations hold raw observations;
+(``source: expert``, ``scenario_expert``) into ``<run dir>/demonstrations``. Demonstrations hold raw observations;
 the loops see them through the run's observation normaliser, like every collected batch.
 """
 
@@ -14,18 +14,18 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from codriver.collectors.demonstrations import load_demonstrations, record_demonstrations
-from codriver.collectors.humans.experts import AutopilotExpert
+from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
 from codriver.keys import ACTION, OBSERVATION
 
-EXPERT_SOURCES = ("autopilot",)
+EXPERT_SOURCES = ("expert",)
 
 
 def expert_policy(env, source: str):
     """The env's scripted expert as a TensorDict policy writing ``ACTION``: the scenario's own
-    autopilot (``AutopilotExpert``; race speeds on the race scenario)."""
+    (``scenario_expert``: the autopilot on race and tor, ``LaneExpert`` on the traffic scenarios)."""
     if source not in EXPERT_SOURCES:
         raise ValueError(f"demonstrations.source: unknown {source!r}; choose one of {EXPERT_SOURCES}")
-    return AutopilotExpert(env).policy
+    return ExpertPolicy(scenario_expert(env))
 
 
 def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:

@@ -117,7 +117,7 @@ class DemonstrationSchema:
 
     path: Optional[str] = None
     frames: int = 65_536
-    source: str = "autopilot"
+    source: str = "expert"
 
 
 @dataclass

@@ -1,8 +1,10 @@
-"""The env's autopilot (envs/autopilot.py, the thesis' RAVAI) as a scripted expert ``expert(td)``.
+"""The scripted experts ``expert(td)`` and which one drives each scenario (``scenario_expert``):
+the env's autopilot (envs/autopilot.py, the thesis' RAVAI) on ``race`` and ``tor``, the traffic
+expert (envs/lane_expert.py) on ``overtake`` and ``lane_change``.
 
-The autopilot reads the env's own drive state (road, Frenet position, car), not the observation,
-so the expert is bound to one env and must be called on the td of that env's current step, which
-is how a policy is called in ``env.rollout`` and in a TorchRL ``Collector``.
+An expert reads the env's own drive state (road, Frenet position, car, traffic), not the
+observation, so it is bound to one env and must be called on the td of that env's current step,
+which is how a policy is called in ``env.rollout`` and in a TorchRL ``Collector``.
 """
 
 from __future__ import annotations
@@ -11,9 +13,12 @@ import math
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 
+from codriver.collectors.humans.base import Expert
 from codriver.collectors.humans.simulated import AnyTrigger, StateTrigger
 from codriver.envs.autopilot import RACE_EXPERT, AutopilotParams, AutopilotPolicy
+from codriver.envs.lane_expert import LaneExpert
 from codriver.keys import ACTION, INFO, OBSERVATION
 
 
@@ -52,6 +57,31 @@ class AutopilotExpert:
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
+
+
+SCENARIO_EXPERTS = {"race": AutopilotExpert, "tor": AutopilotExpert, "overtake": LaneExpert, "lane_change": LaneExpert}
+"""The expert class of each scenario (built as ``cls(env)``, with the scenario's own parameters)."""
+
+
+def scenario_expert(env) -> Expert:
+    """The scripted expert of ``env``'s scenario (``SCENARIO_EXPERTS``), bound to ``env``."""
+    name = getattr(env, "base_env", env).scenario.name
+    if name not in SCENARIO_EXPERTS:
+        raise ValueError(f"no scripted expert for scenario {name!r}; known: {sorted(SCENARIO_EXPERTS)}")
+    return SCENARIO_EXPERTS[name](env)
+
+
+class ExpertPolicy(TensorDictModuleBase):
+    """A scripted expert as a TensorDict policy (``env.rollout``, ``record_demonstrations``): writes
+    ``expert(td)`` into ``ACTION``."""
+
+    def __init__(self, expert: Expert) -> None:
+        super().__init__()
+        self.in_keys, self.out_keys = [OBSERVATION], [ACTION]
+        self.expert = expert
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict.set(ACTION, self.expert(tensordict))
 
 
 def road_edge_trigger(env, *, max_track_position: float = 0.8, max_heading_error_rad: float = 0.5) -> AnyTrigger:

@@ -1,4 +1,5 @@
-# A scripted human (collectors/humans/simulated.py): the env's autopilot as the expert, taking
+# A scripted human (collectors/humans/simulated.py): the scenario's expert (collectors/humans/experts.py:
+# the autopilot on race and tor, the traffic expert on overtake and lane_change), taking
 # control when the agent's action deviates from it by more than the threshold, after a 100 ms
 # reaction delay (2 steps at 20 Hz), holding control for at least 5 steps, with action noise.
 defaults:
