@@ -4,6 +4,8 @@ training's), and drives the lane-change task into its target lane without collis
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from codriver.envs import make_env
@@ -14,8 +16,10 @@ HELDOUT_EPISODES = 100
 """One batched env of this many held-out overtaking episodes (95 % of them must finish)."""
 
 
-def _first_outcomes(env, expert, max_steps: int) -> torch.Tensor:
-    """Each slot's outcome code at the end of its first episode (no resets: finished slots idle)."""
+def _first_outcomes(env, expert, max_steps: int, needed: int) -> torch.Tensor:
+    """Each slot's outcome code at the end of its first episode (no resets: finished slots idle;
+    "running" for those still going), stepping until every episode has ended or whether ``needed``
+    of them reach the finish is decided."""
     td = env.reset()
     n = env.batch_size[0]
     done, outcome = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.int64)
@@ -24,7 +28,8 @@ def _first_outcomes(env, expert, max_steps: int) -> torch.Tensor:
         ended = td["done"][:, 0] & ~done
         outcome = torch.where(ended, td["info", "outcome"][:, 0], outcome)
         done |= td["done"][:, 0]
-        if done.all():
+        finished = int((outcome == OUTCOMES.index("reached_end")).sum())
+        if done.all() or finished >= needed or int(done.sum()) - finished > n - needed:
             break
     return outcome
 
@@ -34,9 +39,10 @@ def test_expert_overtakes_to_the_finish_on_heldout_roads():
     expert = LaneExpert(env)
     action = expert(env.reset())
     assert action.shape == (HELDOUT_EPISODES, 2) and env.action_spec.is_in(action)
-    outcome = _first_outcomes(env, expert, env.scenario.max_steps)
+    needed = math.ceil(0.95 * HELDOUT_EPISODES)
+    outcome = _first_outcomes(env, expert, env.scenario.max_steps, needed)
     counts = dict(zip(OUTCOMES, torch.bincount(outcome, minlength=len(OUTCOMES)).tolist()))
-    assert counts["reached_end"] >= 0.95 * HELDOUT_EPISODES, counts
+    assert counts["reached_end"] >= needed, counts
 
 
 def test_expert_reaches_the_target_lane():
