@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 
 from codriver.envs import make_env
@@ -34,6 +35,7 @@ def _first_outcomes(env, expert, max_steps: int, needed: int) -> torch.Tensor:
     return outcome
 
 
+@pytest.mark.slow
 def test_expert_overtakes_to_the_finish_on_heldout_roads():
     env = make_env("overtake", batch_size=HELDOUT_EPISODES, heldout=True, seed=5000, road_bank_size=16)
     expert = LaneExpert(env)
@@ -45,6 +47,7 @@ def test_expert_overtakes_to_the_finish_on_heldout_roads():
     assert counts["reached_end"] >= needed, counts
 
 
+@pytest.mark.slow
 def test_expert_reaches_the_target_lane():
     env = make_env("lane_change", batch_size=16, heldout=True, seed=7, road_bank_size=8)
     expert = LaneExpert(env)
