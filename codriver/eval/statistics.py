@@ -3,7 +3,8 @@
 Each test returns a small frozen dataclass. Conventions: ``a`` and ``b`` are 1-D samples (one
 value per participant, track or seed: aggregate trials first, to avoid pseudo-replication);
 differences are ``a - b``; ``alternative`` is "two-sided", "greater" (a > b) or "less".
-The take-over thesis (§5.2) compares models with humans by paired t-tests and binomial proportions;
+The take-over thesis (§5.2) compares models with humans by paired t-tests and binomial proportions
+(paired binary outcomes call for McNemar's test; many folds for Holm's correction);
 Hug-DRL compares the methods' training rewards by one-way ANOVA (section 4).
 """
 
@@ -171,7 +172,7 @@ def paired_d_z(a, b) -> float:
 @dataclass(frozen=True)
 class ProportionTestResult:
     """Two-proportion z-test: z, p-value, the proportions, their difference p1 - p2 and its Wald
-    interval."""
+    interval; ``pooled`` says which standard error z was divided by."""
 
     statistic: float
     p_value: float
@@ -182,6 +183,13 @@ class ProportionTestResult:
     ci_high: float
     confidence_level: float
     alternative: str
+    pooled: bool
+
+
+def _normal_p_value(z: float, alternative: str) -> float:
+    if alternative == "two-sided":
+        return float(min(2.0 * stats.norm.sf(abs(z)), 1.0))
+    return float(stats.norm.sf(z) if alternative == "greater" else stats.norm.cdf(z))
 
 
 def two_proportion_z_test(
@@ -190,36 +198,39 @@ def two_proportion_z_test(
     successes2: int,
     n2: int,
     *,
+    pooled: bool = True,
     alternative: str = "two-sided",
     confidence_level: float = 0.95,
 ) -> ProportionTestResult:
     """Two-proportion z-test of independent groups (e.g. success rates of two policies).
 
-    Test with the pooled proportion p = (x1 + x2) / (n1 + n2):
-    z = (p1 - p2) / sqrt(p (1 - p) (1/n1 + 1/n2)), p-value from the standard normal; the
-    confidence interval uses the unpooled SE sqrt(p1 (1 - p1)/n1 + p2 (1 - p2)/n2) (Wald; Agresti,
-    Categorical Data Analysis, 3rd ed., sec. 3.1). z^2 equals Pearson's chi^2 of the 2x2 table
-    without continuity correction. When both groups are all successes or all failures the
-    proportions are equal and z = 0, p = 1.
+    z = (p1 - p2) / SE with, when ``pooled``, the pooled proportion p = (x1 + x2) / (n1 + n2) and
+    SE = sqrt(p (1 - p) (1/n1 + 1/n2)) (the score test: z^2 equals Pearson's chi^2 of the 2x2 table
+    without continuity correction), otherwise the unpooled (Wald) SE sqrt(p1 (1 - p1)/n1 + p2 (1 - p2)/n2),
+    the form of the take-over thesis §5.2.2. The p-value is from the standard normal; the confidence
+    interval always uses the unpooled SE (Wald; Agresti, Categorical Data Analysis, 3rd ed., sec. 3.1).
+    A zero SE (both groups all successes or all failures, or unpooled with p1, p2 in {0, 1} and equal)
+    gives z = 0, p = 1; unpooled with p1 != p2 both in {0, 1} gives z = +-inf.
     """
     _check_alternative(alternative)
     for name, x, n in (("successes1", successes1, n1), ("successes2", successes2, n2)):
         if not (int(n) == n and n > 0 and int(x) == x and 0 <= x <= n):
             raise ValueError(f"two_proportion_z_test: {name}={x} of n={n} must be an integer count in [0, n], n > 0")
     p1, p2 = successes1 / n1, successes2 / n2
-    pooled = (successes1 + successes2) / (n1 + n2)
-    se_pooled = math.sqrt(pooled * (1.0 - pooled) * (1.0 / n1 + 1.0 / n2))
-    z = (p1 - p2) / se_pooled if se_pooled > 0 else 0.0
-    if alternative == "two-sided":
-        p_value = 2.0 * stats.norm.sf(abs(z))
-    elif alternative == "greater":
-        p_value = stats.norm.sf(z)
+    se_unpooled = math.sqrt(p1 * (1 - p1) / n1 + p2 * (1 - p2) / n2)
+    if pooled:
+        p = (successes1 + successes2) / (n1 + n2)
+        se = math.sqrt(p * (1.0 - p) * (1.0 / n1 + 1.0 / n2))
     else:
-        p_value = stats.norm.cdf(z)
-    half = stats.norm.ppf(0.5 + 0.5 * confidence_level) * math.sqrt(p1 * (1 - p1) / n1 + p2 * (1 - p2) / n2)
+        se = se_unpooled
+    if p1 == p2:
+        z = 0.0
+    else:
+        z = (p1 - p2) / se if se > 0 else math.copysign(math.inf, p1 - p2)
+    half = stats.norm.ppf(0.5 + 0.5 * confidence_level) * se_unpooled
     return ProportionTestResult(
         float(z),
-        float(min(p_value, 1.0)),
+        _normal_p_value(z, alternative),
         p1,
         p2,
         p1 - p2,
@@ -227,6 +238,7 @@ def two_proportion_z_test(
         float(p1 - p2 + half),
         confidence_level,
         alternative,
+        pooled,
     )
 
 
@@ -271,6 +283,55 @@ def mcnemar_from_counts(b: int, c: int, *, exact: bool = True, correction: bool 
         return McNemarResult(float(b), float(stats.binomtest(b, n, 0.5).pvalue), b, c, True)
     chi2 = (max(abs(b - c) - 1, 0) if correction else abs(b - c)) ** 2 / n
     return McNemarResult(float(chi2), float(stats.chi2.sf(chi2, 1)), b, c, False)
+
+
+def mcnemar_range_from_margins(
+    successes_a: int, successes_b: int, n: int, *, exact: bool = True, correction: bool = True
+) -> tuple[McNemarResult, McNemarResult]:
+    """The smallest- and largest-p McNemar tests over every paired 2x2 table with these margins.
+
+    A report that gives only each arm's success count of n paired trials (the take-over thesis'
+    Table 5.1) fixes b - c = successes_a - successes_b but not b + c: b runs from
+    max(0, successes_a - successes_b) to min(successes_a, n - successes_b), c = b - (successes_a - successes_b).
+    Returns (most significant, least significant).
+    """
+    if not (0 <= successes_a <= n and 0 <= successes_b <= n):
+        raise ValueError(f"mcnemar_range_from_margins: successes {successes_a}, {successes_b} must lie in [0, n={n}]")
+    shift = successes_a - successes_b
+    results = [
+        mcnemar_from_counts(b, b - shift, exact=exact, correction=correction)
+        for b in range(max(0, shift), min(successes_a, n - successes_b) + 1)
+    ]
+    return min(results, key=lambda r: r.p_value), max(results, key=lambda r: r.p_value)
+
+
+@dataclass(frozen=True)
+class HolmResult:
+    """Holm's step-down correction: adjusted p-values and rejections, in the input order."""
+
+    p_adjusted: np.ndarray
+    reject: np.ndarray
+    alpha: float
+
+
+def holm_correction(p_values, *, alpha: float = 0.05) -> HolmResult:
+    """Holm (1979) step-down correction of m p-values for the family-wise error rate.
+
+    Sorted p_(1) <= ... <= p_(m): adjusted p_(i) = max_{j <= i} min(1, (m - j + 1) p_(j)); a
+    hypothesis is rejected where its adjusted p-value is <= ``alpha`` (equivalently: reject while
+    p_(i) <= alpha / (m - i + 1), stop at the first that is not).
+    """
+    p = _sample("p_values", p_values, min_size=1)
+    if ((p < 0) | (p > 1)).any():
+        raise ValueError(f"holm_correction: p-values must lie in [0, 1], got {p.tolist()}")
+    if not 0 < alpha < 1:
+        raise ValueError(f"holm_correction: alpha must lie in (0, 1), got {alpha}")
+    order = np.argsort(p, kind="stable")
+    m = p.size
+    stepped = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    adjusted = np.empty(m)
+    adjusted[order] = np.maximum.accumulate(stepped)
+    return HolmResult(adjusted, adjusted <= alpha, alpha)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@ from scipy import stats
 from codriver.eval.statistics import (
     bootstrap_ci,
     cohens_d,
+    holm_correction,
     mcnemar_from_counts,
+    mcnemar_range_from_margins,
     mcnemar_test,
     one_way_anova,
     paired_d_z,
@@ -72,6 +74,38 @@ def test_two_proportion_z_test_by_hand():
     assert (same.statistic, same.p_value) == (0.0, 1.0)
     with pytest.raises(ValueError, match="successes2=21 of n=20"):
         two_proportion_z_test(1, 10, 21, 20)
+
+
+def test_unpooled_two_proportion_z_test_by_hand():
+    # 45/100 vs 30/100: SE = sqrt(0.45 * 0.55 / 100 + 0.3 * 0.7 / 100) = sqrt(0.004575), z = 0.15 / 0.0676387
+    r = two_proportion_z_test(45, 100, 30, 100, pooled=False)
+    assert r.statistic == pytest.approx(0.15 / math.sqrt(0.004575)) and not r.pooled
+    assert r.p_value == pytest.approx(2 * stats.norm.sf(0.15 / math.sqrt(0.004575)))
+    assert two_proportion_z_test(45, 100, 30, 100).pooled
+    # unpooled SE vanishes at 10/10 vs 0/10 while the proportions differ: z is infinite, p = 0
+    extreme = two_proportion_z_test(10, 10, 0, 10, pooled=False)
+    assert extreme.statistic == math.inf and extreme.p_value == 0.0
+
+
+def test_holm_correction_matches_r_p_adjust():
+    # R: p.adjust(c(0.01, 0.04, 0.03, 0.005), "holm") = 0.03 0.06 0.06 0.02
+    r = holm_correction([0.01, 0.04, 0.03, 0.005])
+    assert r.p_adjusted == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert r.reject.tolist() == [True, False, False, True]
+    # the step-down keeps adjusted p-values monotone: 2 * 0.5 = 1 caps the larger 0.9 at 1
+    assert holm_correction([0.5, 0.9]).p_adjusted == pytest.approx([1.0, 1.0])
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        holm_correction([0.5, 1.5])
+
+
+def test_mcnemar_range_from_margins_by_enumeration():
+    # 3 of 4 vs 2 of 4: b - c = 1, b in {1, 2}: (b, c) = (1, 0) gives p = 1, (2, 1) gives p = 1 as well
+    most, least = mcnemar_range_from_margins(3, 2, 4)
+    assert (most.b, most.c, least.p_value) == (1, 0, 1.0)
+    # 8 of 10 vs 2 of 10: b - c = 6, b in 6..8: (6, 0) p = 2/64, (8, 2) p = 2 * 56 / 1024
+    most, least = mcnemar_range_from_margins(8, 2, 10)
+    assert (most.b, most.c, most.p_value) == (6, 0, pytest.approx(2 / 64))
+    assert (least.b, least.c, least.p_value) == (8, 2, pytest.approx(2 * (1 + 10 + 45) / 1024))
 
 
 def test_mcnemar_matches_agresti_presidential_approval():
