@@ -77,13 +77,14 @@ hydra:
         +experiment=race_td3     TD3 on the race scenario
         +experiment=hug_drl      Hug-DRL on the race scenario with the simulated human
         +experiment=tor_ppo      PPO on the take-over scenario
-        +experiment=tor_gail     GAIL + PPO on the take-over scenario (thesis)
+        +experiment=tor_gail     GAIL + BC + PPO on the take-over scenario, ML-Agents' settings (thesis)
         +experiment=overtake_td3 TD3 on the overtaking scenario (env.layout=test1 ... test5 to test)
         +experiment=lane_change_ppo  PPO with the lane-change paper's 500-300-100 tanh networks
 
-      Hyper-parameter presets of the TD3 family (add with +hparams=<name>):
+      Hyper-parameter presets (add with +hparams=<name>):
         +hparams=hug_drl_code    Hug-DRL's released script: gamma 0.95, tau 0.001, batch 128, lr 2e-4/5e-4
         +hparams=td3_standard    TD3's reference implementation: gamma 0.99, tau 0.005, batch 256, lr 3e-4
+        +hparams=ml_agents_ppo   the thesis' ML-Agents PPO: gamma 0.99, entropy 0.005, 3 x 512, batch 2024/20240
 
       Top-level settings:
         seed=0                   seeds the env, the networks and the samplers

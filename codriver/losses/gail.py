@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -40,6 +41,10 @@ __all__ = [
     "GAILReward",
     "gail_reward",
 ]
+
+PENALTY_TARGETS = ("probability", "logit")
+SAFE_NORM_EPS = 1e-7
+"""ML-Agents' ``DiscriminatorNetwork.EPSILON``: under the square root of the gradient penalty's norm."""
 
 
 def gail_reward(logit: torch.Tensor) -> torch.Tensor:
@@ -184,15 +189,21 @@ class GAILDiscriminatorLoss(LossModule):
         \mathcal{L}_D = \mathbb{E}_{E}\left[-\log \sigma(L(s, a))\right]
                       + \mathbb{E}_{\pi}\left[-\log(1 - \sigma(L(s, a)))\right],
         \qquad
-        \mathcal{L}_{GP} = \lambda\, \mathbb{E}_{\hat x}\left[(\lVert \nabla_{\hat x} L(\hat x) \rVert_2 - 1)^2\right]
+        \mathcal{L}_{GP} = \lambda\, \mathbb{E}_{\hat x}\left[\left(\sqrt{\lVert \nabla_{\hat x} D(\hat x) \rVert_2^2
+            + 10^{-7}} - 1\right)^2\right]
 
     with the expert labelled 1 and the policy 0 (module docstring for the sign convention). The
     two means are summed, as the take-over thesis' discriminator does (§4.6.3: ``totalLoss =
     expertLoss + generatedLoss``) and TorchRL's ``GAILLoss``; at L = 0 the loss is
-    :math:`2 \log 2`. The gradient penalty (WGAN-GP form, Gulrajani et al. 2017 eq. (3); ML-Agents
-    weight 10) is taken on the logit, at :math:`\hat x = \epsilon x_E + (1 - \epsilon) x_\pi`,
-    :math:`\epsilon \sim U(0, 1)` per pair, in the normalised input space of the discriminator
-    (so it is unit-free); expert and policy rows are paired in order, over the first
+    :math:`2 \log 2`. The gradient penalty (WGAN-GP form, Gulrajani et al. 2017 eq. (3)) is taken as
+    ML-Agents' ``DiscriminatorNetwork.compute_gradient_magnitude`` takes it: on the probability
+    :math:`D = \sigma(L)` (``penalty_on="probability"``; ``"logit"`` for WGAN-GP's critic form), with the
+    safe norm :math:`\sqrt{\lVert g \rVert^2 + 10^{-7}}`, at :math:`\hat x = \epsilon x_E + (1 - \epsilon)
+    x_\pi` with :math:`\epsilon \sim U(0, 1)` drawn per element (ML-Agents draws ``rand(input.shape)``),
+    weight :math:`\lambda = 10` (its ``gradient_penalty_weight``). Deviations: the gradient is taken in
+    the normalised input space of the discriminator (unit-free) and with respect to the whole input
+    (observation and action), where ML-Agents keeps only the gradient of its first observation tensor
+    (``autograd.grad(...)[0]``). Expert and policy rows are paired in order, over the first
     :math:`\min(B_E, B_\pi)` of each.
 
     Input: one TensorDict (batch size ``[]``) holding two sub-TensorDicts whose batch sizes may
@@ -204,6 +215,7 @@ class GAILDiscriminatorLoss(LossModule):
 
     Keyword Args:
         gradient_penalty_weight: :math:`\lambda`; 0 turns the penalty and its output off.
+        penalty_on: ``"probability"`` (ML-Agents) or ``"logit"`` (WGAN-GP on the critic's output).
 
     Keys (``set_keys``): ``expert`` (default ``"expert"``), ``policy`` (``"policy"``),
     ``observation`` (``"observation"``) and ``action`` (``"action"``), the latter two inside each.
@@ -233,14 +245,23 @@ class GAILDiscriminatorLoss(LossModule):
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
 
-    def __init__(self, discriminator: GAILDiscriminator, *, gradient_penalty_weight: float = 0.0) -> None:
+    def __init__(
+        self,
+        discriminator: GAILDiscriminator,
+        *,
+        gradient_penalty_weight: float = 10.0,
+        penalty_on: Literal["probability", "logit"] = "probability",
+    ) -> None:
         if gradient_penalty_weight < 0:
             raise ValueError(
                 f"GAILDiscriminatorLoss: gradient_penalty_weight must be >= 0, got {gradient_penalty_weight}"
             )
+        if penalty_on not in PENALTY_TARGETS:
+            raise ValueError(f"GAILDiscriminatorLoss: penalty_on={penalty_on!r}, expected one of {PENALTY_TARGETS}")
         super().__init__()
         self.discriminator = discriminator
         self.gradient_penalty_weight = float(gradient_penalty_weight)
+        self.penalty_on = penalty_on
 
     @staticmethod
     def batch(expert: TensorDictBase, policy: TensorDictBase) -> TensorDict:
@@ -301,11 +322,15 @@ class GAILDiscriminatorLoss(LossModule):
 
     def _gradient_penalty(self, expert_inputs: torch.Tensor, policy_inputs: torch.Tensor) -> torch.Tensor:
         pairs = min(expert_inputs.shape[0], policy_inputs.shape[0])
-        mix = torch.rand(pairs, 1, dtype=expert_inputs.dtype, device=expert_inputs.device)
-        interpolates = (mix * expert_inputs[:pairs] + (1 - mix) * policy_inputs[:pairs]).requires_grad_(True)
-        logit = self.discriminator.net(interpolates)
-        (gradient,) = torch.autograd.grad(logit.sum(), interpolates, create_graph=True)
-        return (gradient.norm(dim=-1) - 1).pow(2).mean()
+        expert_inputs, policy_inputs = expert_inputs[:pairs], policy_inputs[:pairs]
+        mix = torch.rand(expert_inputs.shape, dtype=expert_inputs.dtype, device=expert_inputs.device)
+        interpolates = (mix * expert_inputs + (1 - mix) * policy_inputs).requires_grad_(True)
+        output = self.discriminator.net(interpolates)
+        if self.penalty_on == "probability":
+            output = torch.sigmoid(output)
+        (gradient,) = torch.autograd.grad(output.sum(), interpolates, create_graph=True)
+        safe_norm = (gradient.pow(2).sum(-1) + SAFE_NORM_EPS).sqrt()
+        return (safe_norm - 1).pow(2).mean()
 
 
 class GAILReward(TensorDictModuleBase):

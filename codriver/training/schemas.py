@@ -135,8 +135,23 @@ class BCAlgoSchema:
 
 
 @dataclass
+class BehavioralCloningSchema:
+    """ML-Agents' ``behavioral_cloning`` beside PPO (``codriver.training.bc_module.BCModule``): its own
+    Adam at ``strength x algo.lr``, annealed linearly over ``steps`` env steps (0: constant), run after
+    every PPO update; ``batch_size`` / ``num_epoch`` None take PPO's minibatch size and epochs;
+    ``samples_per_update`` 0 uses every demonstration. Take-over thesis §4.6.2: strength 0.5, steps 50 000."""
+
+    strength: float = 0.5
+    steps: int = 50_000
+    batch_size: Optional[int] = None
+    num_epoch: Optional[int] = None
+    samples_per_update: int = 0
+
+
+@dataclass
 class GAILPPOAlgoSchema(PPOAlgoSchema):
-    """GAIL discriminator + PPO on the mixed reward (take-over thesis)."""
+    """GAIL discriminator + PPO on the mixed reward (take-over thesis); ``behavioral_cloning`` (None:
+    off) adds ML-Agents' BC after each PPO update."""
 
     family: str = "adversarial"
     discriminator_lr: float = 3e-4
@@ -146,6 +161,7 @@ class GAILPPOAlgoSchema(PPOAlgoSchema):
     discriminator_loss: GAILDiscriminatorLossSchema = field(default_factory=GAILDiscriminatorLossSchema)
     reward: GAILRewardSchema = field(default_factory=GAILRewardSchema)
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
+    behavioral_cloning: Optional[BehavioralCloningSchema] = None
 
 
 SCHEMAS: list[tuple[str, str, type]] = [

@@ -97,12 +97,23 @@ def test_gradient_penalty_of_a_linear_discriminator(normalize):
     batch = make_gail_batch()
     if normalize:
         discriminator.fit_normalizer(batch["expert", OBSERVATION], batch["expert", ACTION])
-    out = GAILDiscriminatorLoss(discriminator, gradient_penalty_weight=10.0)(batch)
-    torch.testing.assert_close(out["loss_gradient_penalty"], torch.tensor(10.0 * (5.0 - 1.0) ** 2))
+    out = GAILDiscriminatorLoss(discriminator, gradient_penalty_weight=10.0, penalty_on="logit")(batch)
+    torch.testing.assert_close(out["loss_gradient_penalty"], torch.tensor(10.0 * (math.sqrt(25 + 1e-7) - 1.0) ** 2))
+
+
+def test_gradient_penalty_on_the_probability_as_ml_agents():
+    """Expert and policy rows equal: every interpolate is that row, grad_x sigmoid(L) = s (1 - s) w."""
+    weight = torch.tensor([3.0, 0.0, 4.0, 0.0, 0.0])  # ||w|| = 5
+    discriminator = linear_discriminator(weight, bias=0.5)
+    samples = make_samples([6])
+    out = GAILDiscriminatorLoss(discriminator)(GAILDiscriminatorLoss.batch(samples, samples.clone()))
+    probability = torch.sigmoid(torch.cat([samples[OBSERVATION], samples[ACTION]], -1) @ weight + 0.5)
+    norm = torch.sqrt((probability * (1 - probability) * 5.0) ** 2 + 1e-7)
+    torch.testing.assert_close(out["loss_gradient_penalty"], 10.0 * ((norm - 1) ** 2).mean())
 
 
 def test_no_penalty_output_without_weight():
-    loss = GAILDiscriminatorLoss(GAILDiscriminator(OBS_DIM, ACT_DIM))
+    loss = GAILDiscriminatorLoss(GAILDiscriminator(OBS_DIM, ACT_DIM), gradient_penalty_weight=0.0)
     assert "loss_gradient_penalty" not in loss.out_keys
     assert set(loss.param_groups()) == {"loss_discriminator"}
 
@@ -192,6 +203,8 @@ def test_reward_module_names_a_shape_mismatch():
 def test_negative_penalty_weight_is_named():
     with pytest.raises(ValueError, match="gradient_penalty_weight"):
         GAILDiscriminatorLoss(GAILDiscriminator(OBS_DIM, ACT_DIM), gradient_penalty_weight=-1.0)
+    with pytest.raises(ValueError, match="penalty_on='critic'"):
+        GAILDiscriminatorLoss(GAILDiscriminator(OBS_DIM, ACT_DIM), penalty_on="critic")
 
 
 @pytest.mark.slow
