@@ -1,7 +1,9 @@
 """Demonstration sets for the imitation loops: loaded from disk or recorded with an expert.
 
-``algo.demonstrations.path`` names a set written by ``codriver.collectors.demonstrations``;
-without one, ``frames`` frames are recorded on the training roads by the env's expert
+``algo.demonstrations.path`` names a set written by ``codriver.collectors.demonstrations``, or a
+directory of such sets, one per participant (the take-over study), of which every set but the one
+whose ``driver`` is ``held_out`` is used (a leave-one-out fold); without a path, ``frames`` frames
+are recorded on the training roads by the env's expert
 (``source: autopilot``) into ``<run dir>/demonstrations``. Demonstrations hold raw observations;
 the loops see them through the run's observation normaliser, like every collected batch.
 """
@@ -13,7 +15,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from codriver.collectors.demonstrations import load_demonstrations, record_demonstrations
+from codriver.collectors.demonstrations import METADATA_FILE, load_demonstrations, record_demonstrations
 from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.keys import ACTION, OBSERVATION
 
@@ -30,8 +32,17 @@ def expert_policy(env, source: str):
 
 def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:
     """[N] frames of (observation, action) from ``cfg`` (an ``algo.demonstrations`` node)."""
-    if cfg.path is not None:
+    held_out = cfg.get("held_out")
+    if cfg.path is not None and (Path(cfg.path) / METADATA_FILE).is_file():
+        if held_out is not None:
+            raise ValueError(
+                f"algo.demonstrations.held_out={held_out}: {cfg.path} is one demonstration set, not a directory "
+                f"of participants' sets"
+            )
         demos, _ = load_demonstrations(cfg.path)
+    elif cfg.path is not None:
+        fold = fold_demonstrations(cfg.path, held_out).values()
+        demos = torch.cat([d.reshape(-1).select(OBSERVATION, ACTION) for d in fold])
     else:
         demos, _ = record_demonstrations(
             env,
@@ -45,6 +56,26 @@ def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:
     return TensorDict(
         {OBSERVATION: flat.get(OBSERVATION).clone(), ACTION: flat.get(ACTION).clone()}, batch_size=flat.batch_size
     )
+
+
+def fold_demonstrations(directory: str | Path, held_out: str | None) -> dict[str, TensorDictBase]:
+    """The demonstration sets under ``directory`` (one per sub-directory) by driver, but ``held_out``'s.
+
+    A leave-one-out fold trains on these; ``held_out`` must name one of the drivers (a typo would
+    otherwise silently train on everyone)."""
+    directory = Path(directory)
+    sets = sorted(p for p in directory.iterdir() if (p / METADATA_FILE).is_file()) if directory.is_dir() else []
+    if not sets:
+        raise FileNotFoundError(f"algo.demonstrations.path={directory}: no demonstration set in it or under it")
+    by_driver = {}
+    for path in sets:
+        demos, metadata = load_demonstrations(path)
+        by_driver[str(metadata["driver"])] = demos
+    if held_out is not None and held_out not in by_driver:
+        raise ValueError(
+            f"algo.demonstrations.held_out={held_out}: no such driver under {directory}: {sorted(by_driver)}"
+        )
+    return {driver: demos for driver, demos in by_driver.items() if driver != held_out}
 
 
 def normalize_observations(

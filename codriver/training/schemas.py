@@ -112,10 +112,12 @@ class HugTD3AlgoSchema(TD3AlgoSchema):
 
 @dataclass
 class DemonstrationSchema:
-    """Where demonstrations come from: a saved set (``path``) or ``frames`` recorded on the fly by
+    """Where demonstrations come from: a saved set (``path``), a directory of participants' sets of
+    which all but ``held_out``'s are used (a leave-one-out fold), or ``frames`` recorded on the fly by
     the env's expert (``source``) into ``<run dir>/demonstrations``."""
 
     path: Optional[str] = None
+    held_out: Optional[str] = None
     frames: int = 65_536
     source: str = "autopilot"
 
