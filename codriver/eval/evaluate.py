@@ -8,6 +8,7 @@
     codriver-eval recover <file.mcap> [out=<out.mcap>]                        # codriver.logger.recover
     codriver-eval export <run dir> out=<policy.pt> [which=best]               # a small policy file
     codriver-eval reference track=<track CSV or name> [line=min_curvature]    # codriver.eval.reference
+    codriver-eval study <participants dir> [runs=<multirun dir>]              # codriver.eval.study
 
 Every subcommand takes Hydra-style ``key=value`` arguments and ``--help``. An evaluation rebuilds
 the run's policy from ``<run dir>/.hydra/config.yaml`` and ``checkpoints/<which>.pt`` (with the
@@ -387,6 +388,10 @@ def main(argv: list[str] | None = None) -> int | None:
         return recover(args[1:])
     if args and args[0] == "export":
         return export(args[1:])
+    if args and args[0] == "study":
+        from codriver.eval.study import main as study_main
+
+        return study_main(args[1:])
     if args and args[0] == "reference":
         from codriver.eval.reference import main as reference_main
 

@@ -1,0 +1,84 @@
+"""The take-over study's per-fold comparison (hand-checked) and its power against a doubled reaction time."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from codriver.eval.tor_study import compare_fold, study_decisions
+
+
+def records(positive, speed, reaction, method):
+    return {
+        "positive": np.array(positive, dtype=bool),
+        "average_speed": np.array(speed, dtype=float),
+        "reaction_time": np.array(reaction, dtype=float),
+        "reaction_method": np.array(method),
+    }
+
+
+def test_compare_fold_by_hand():
+    model = records([1, 1, 1, 0, 1, 0], [10, 11, 12, 13, 14, 15], [1.0, 1.2, -1.0, 0.9, 1.1, 1.0], [1, 1, 0, 1, 1, 1])
+    human = records([0, 0, 0, 1, 1, 0], [9, 10, 12, 12, 13, 15], [1.5, 1.4, 1.6, 1.7, 1.3, 1.8], [1, 3, 2, 1, 3, 3])
+    fold = compare_fold("P01", model, human)
+    # discordant: model alone 3, human alone 1: exact p = 2 * P(X <= 1 | 4, 1/2) = 10/16
+    assert (fold.discordant_model_only, fold.discordant_human_only) == (3, 1)
+    assert fold.outcome_mcnemar_p == pytest.approx(10 / 16)
+    # unpooled z: (4/6 - 2/6) / sqrt(2 * (4/6)(2/6) / 6)
+    assert fold.outcome_z_unpooled == pytest.approx((2 / 6) / np.sqrt(2 * (4 / 6) * (2 / 6) / 6))
+    speed = stats.ttest_rel([10, 11, 12, 13, 14, 15], [9, 10, 12, 12, 13, 15])
+    assert fold.average_speed_p == pytest.approx(speed.pvalue) and fold.speed_difference_mps == pytest.approx(2 / 3)
+    # the model never reacted in situation 3: 5 reaction pairs
+    reaction = stats.ttest_rel([1.0, 1.2, 0.9, 1.1, 1.0], [1.5, 1.4, 1.7, 1.3, 1.8])
+    assert fold.reaction_pairs == 5 and fold.reaction_time_p == pytest.approx(reaction.pvalue)
+    assert fold.model_methods == {"none": 1, "accelerator": 5, "brake": 0, "steering": 0}
+    assert fold.human_methods == {"none": 0, "accelerator": 2, "brake": 1, "steering": 3}
+    with pytest.raises(ValueError, match="model has 2 situations, the other side 6"):
+        compare_fold("P01", records([1, 0], [1, 2], [1, 1], [1, 1]), human)
+
+
+def _fold(rng, median_s, reaction_factor):
+    """A participant (log-normal take-over times, sigma 0.35) against a 'model' drawing its own times
+    around ``reaction_factor`` x the participant's median, on the same 60 situations."""
+    n = 60
+    situation_speed = rng.uniform(10, 15, n)
+    human_rt = median_s * np.exp(0.35 * rng.standard_normal(n))
+    model_rt = reaction_factor * median_s * np.exp(0.35 * rng.standard_normal(n))
+    human = records(rng.random(n) < 0.6, situation_speed + rng.normal(0, 0.5, n), human_rt, np.ones(n, int))
+    model = records(rng.random(n) < 0.6, situation_speed + rng.normal(0, 0.5, n), model_rt, np.ones(n, int))
+    return model, human
+
+
+def test_the_pipeline_detects_a_doubled_reaction_time_and_passes_the_same_driver():
+    rng = np.random.default_rng(0)
+    medians = rng.uniform(1.0, 2.5, 12)
+    same = [compare_fold(f"P{k + 1:02d}", *_fold(rng, m, 1.0)) for k, m in enumerate(medians)]
+    doubled = [compare_fold(f"P{k + 1:02d}", *_fold(rng, m, 2.0)) for k, m in enumerate(medians)]
+    assert study_decisions(same)["reaction_time"]["not_different_holm"] == 12
+    assert study_decisions(same)["reaction_time"]["not_different"] >= 10
+    detected = 12 - study_decisions(doubled)["reaction_time"]["not_different_holm"]
+    assert detected == 12
+    assert all(fold.reaction_difference_s > 0 and fold.reaction_ci_s[0] > 0 for fold in doubled)
+
+
+def test_study_command_records_participants_and_runs_the_checks(tmp_path, capsys):
+    from codriver.eval.evaluate import main
+
+    participants, out = tmp_path / "participants", tmp_path / "results"
+    argv = [
+        "study",
+        str(participants),
+        f"out={out}",
+        "participants_count=3",
+        "situations=[3,3]",
+        "road_length_m=[80,120]",
+    ]
+    assert main(argv) == 0
+    assert sorted(p.name for p in participants.iterdir()) == ["P01", "P02", "P03"]
+    study = json.loads((out / "study.json").read_text())
+    assert set(study) == {"same_drivers_again", "reaction_x2"}
+    assert [f["situations"] for f in study["reaction_x2"]["folds"]] == [3, 3, 3]
+    tables = (out / "tables.md").read_text()
+    assert "Table 5.4" in tables and "| P03 |" in tables
+    assert "reaction_x2: not different (Holm)" in capsys.readouterr().out
