@@ -155,6 +155,8 @@ def test_experiment_presets_build(experiment, tmp_path):
         cfg.algo.minibatch_size = 32
     if "demonstrations" in cfg.algo:
         cfg.algo.demonstrations.frames = 64
+        if cfg.algo.demonstrations.get("held_out") is not None:  # tor_study: recorded participants, none here
+            cfg.algo.demonstrations.path = cfg.algo.demonstrations.held_out = None
     trainer = _build(cfg, tmp_path)
     with torch.no_grad():
         action = trainer.eval_policy(trainer.env.reset()).get("action")

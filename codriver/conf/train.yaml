@@ -78,6 +78,7 @@ hydra:
         +experiment=hug_drl      Hug-DRL on the race scenario with the simulated human
         +experiment=tor_ppo      PPO on the take-over scenario
         +experiment=tor_gail     GAIL + BC + PPO on the take-over scenario, ML-Agents' settings (thesis)
+        +experiment=tor_study    one leave-one-out fold of the take-over study (algo.demonstrations.held_out=P01..P12)
         +experiment=overtake_td3 TD3 on the overtaking scenario (env.layout=test1 ... test5 to test)
         +experiment=lane_change_ppo  PPO with the lane-change paper's 500-300-100 tanh networks
 
