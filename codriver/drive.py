@@ -1,7 +1,7 @@
 """codriver-drive: drive a scenario yourself in a live window, alone or guiding a policy.
 
     codriver-drive env=overtake                           # you drive (keyboard: arrows / WASD, space toggles)
-    codriver-drive env=overtake policy=autopilot          # the autopilot drives; take over at will
+    codriver-drive env=overtake policy=expert            # the scenario's expert drives; take over at will
     codriver-drive env=overtake policy=outputs/<run>      # a trained policy (run dir, .pt file or pretrained)
     codriver-drive env=race human=wheel                   # a steering wheel with pedals (or human=gamepad)
 
@@ -26,14 +26,15 @@ from codriver.eval.cli import parse_command_line
 from codriver.keys import DONE, NEXT
 
 PROG = "codriver-drive"
-EXAMPLE = "codriver-drive env=overtake policy=autopilot"
+EXAMPLE = "codriver-drive env=overtake policy=expert"
 
 
 @dataclass
 class DriveArgs:
     """``codriver-drive`` keys: ``env`` the scenario (its ``preset``, ``env_overrides`` for any field;
-    with a trained ``policy`` the run's own env), ``policy`` none (you drive alone), ``autopilot``
-    or a checkpoint as ``codriver-eval`` takes it (``which`` best or last), ``human`` the input,
+    with a trained ``policy`` the run's own env), ``policy`` none (you drive alone), ``expert`` (the
+    scenario's scripted expert: the autopilot on race and tor, ``LaneExpert`` in traffic) or a
+    checkpoint as ``codriver-eval`` takes it (``which`` best or last), ``human`` the input,
     ``episodes`` / ``max_steps`` when to stop (0: when the window closes), ``record`` the directory
     of the demonstration streams (null: none)."""
 
@@ -54,10 +55,10 @@ class DriveArgs:
 
 def session_env_and_policy(args: DriveArgs):
     """(env with one slot, the TensorDict policy that drives it, and its name) for ``args``."""
-    from codriver.collectors.humans.experts import AutopilotExpert
+    from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
     from codriver.envs import make_env
 
-    if args.policy not in (None, "autopilot"):
+    if args.policy not in (None, "expert"):
         from codriver.eval.evaluate import build_policy, evaluation_env, load_run
 
         run_cfg, state = load_run(args.policy, args.which)
@@ -79,8 +80,8 @@ def session_env_and_policy(args: DriveArgs):
         return env, policy, f"policy {args.policy}", state["obs_norm"]
     fields = {"compile": False, **args.env_overrides}  # env_overrides.compile=true compiles the step
     env = make_env(args.env, batch_size=1, seed=args.seed, preset=args.preset, **fields)
-    if args.policy == "autopilot":
-        return env, AutopilotExpert(env).policy, "autopilot", None
+    if args.policy == "expert":
+        return env, ExpertPolicy(scenario_expert(env)), "expert", None
     return env, NeutralPolicy(env.action_spec_unbatched), "nobody", None
 
 

@@ -1,9 +1,9 @@
 """``codriver-bench render``: how fast the bird's-eye scene draws, and how the live window keeps up.
 
 For each scenario: milliseconds per frame of the NumPy rasteriser (``render_rgb``, the eval
-videos) and of the pygame scene (``SceneRenderer``, the window) while the autopilot drives; then
+videos) and of the pygame scene (``SceneRenderer``, the window) while the scenario's expert drives; then
 ``codriver-drive``'s loop itself (SDL's dummy video driver unless a display is set) for
-``--seconds``, the autopilot driving and a thread pressing and releasing a key at random moments
+``--seconds``, the expert driving and a thread pressing and releasing a key at random moments
 (``pygame.event.post``, as a keyboard would): frames shown per second, the share of late ticks, and
 the latency from each key event to the env step that applied it and to the frame that showed it.
 """
@@ -58,11 +58,11 @@ def _press_keys(stop: threading.Event, posted: list[float], seed: int) -> None:
 
 
 def live_loop(scenario: str, size_px: int, seconds: float) -> dict:
-    """``codriver-drive env=<scenario> policy=autopilot`` for ``seconds`` with injected key events."""
+    """``codriver-drive env=<scenario> policy=expert`` for ``seconds`` with injected key events."""
     from codriver.drive import DriveArgs, drive, session_env_and_policy
     from codriver.window.humans import live_human
 
-    env, policy, _, _ = session_env_and_policy(DriveArgs(env=scenario, policy="autopilot"))
+    env, policy, _, _ = session_env_and_policy(DriveArgs(env=scenario, policy="expert"))
     human = live_human("keyboard", env, size_px=size_px)
     window = human.window
     hz = 1.0 / window.rate.period_s

@@ -81,7 +81,7 @@ def test_gamepad_triggers_are_the_pedals(overtake_env):
 
 
 def test_drive_applies_the_persons_action_and_records_it(tmp_path):
-    env, policy, _, obs_norm = session_env_and_policy(DriveArgs(env="overtake", policy="autopilot"))
+    env, policy, _, obs_norm = session_env_and_policy(DriveArgs(env="overtake", policy="expert"))
     human = live_human("keyboard", env, size_px=128, demonstrations_dir=tmp_path)
     human.attach_run(obs_norm=obs_norm)
     human.window.rate.period_s = 1e-3
