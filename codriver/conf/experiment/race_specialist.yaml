@@ -10,7 +10,7 @@ defaults:
   - override /algo: ppo
   - override /env: race
 env:
-  track: grand_prix   # the circuit: a built-in name or a track CSV (env.track=../shared/tracks/BrandsHatch.csv)
+  track: grand_prix   # the circuit: a built-in name or a track CSV (env.track=/path/to/BrandsHatch.csv)
 total_frames: 70_000_000
 max_wall_s: 3600
 eval:
