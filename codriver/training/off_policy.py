@@ -8,12 +8,16 @@ replay tuple carries J (eq. 11); the loop counts the training episodes completed
 slots and sets that count on the loss as the learning-episode index l of eq. (9); HI-RL adds
 ``algo.intervention_penalty`` to the reward of every step where an intervention starts.
 
+With ``algo.pretrain.enabled`` the actor is first fitted to the scenario expert's demonstrations
+(supervised pre-initialisation, Hug-DRL Experiment A) and the losses' target networks start from it.
+
 During the first ``algo.init_random_frames`` frames the agent's action is uniform in the action
 box (human guidance, when there is one, still applies) and no update runs.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import torch
@@ -27,7 +31,11 @@ from codriver.collectors.guidance import HumanGuidance
 from codriver.keys import ACTION, DONE, NEXT
 from codriver.losses.hirl import InterventionStartPenalty
 from codriver.losses.hug_td3 import HugTD3Loss
-from codriver.training.common import Trainer
+from codriver.training.common import Trainer, derived_seed
+from codriver.training.demonstrations import demonstration_set, normalize_observations
+from codriver.training.pretrain import pretrain_actor
+
+log = logging.getLogger("codriver.train")
 
 
 class UniformWarmup(TensorDictModuleBase):
@@ -59,6 +67,8 @@ class OffPolicyTrainer(Trainer):
                 f"algo={algo.name} learns from human guidance: choose a human source (human=simulated), not human=none"
             )
         self.actor = self.network.td3_actor(self.obs_dim, self.action_spec).to(self.device)
+        if algo.pretrain.enabled and self.cfg.resume is None:  # a resumed run loads its trained actor
+            self.pretrain_actor()
         qvalue = self.network.qvalue(self.obs_dim, self.action_spec.shape[-1]).to(self.device)
         self.loss = instantiate(algo.loss)(
             actor_network=self.actor,
@@ -83,6 +93,18 @@ class OffPolicyTrainer(Trainer):
         self.value_updates = 0
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
+
+    def pretrain_actor(self) -> None:
+        """Fit ``self.actor`` to ``algo.pretrain.demonstrations`` (recorded by the env's expert)."""
+        cfg = self.cfg.algo.pretrain
+        recorder = self.base_env(train=True, seed=derived_seed(self.cfg.seed, "demonstrations"))
+        demos = demonstration_set(cfg.demonstrations, recorder, self.run_dir, self.cfg.env.scenario)
+        demos = normalize_observations(demos, self.obs_norm, self.device)
+        losses = pretrain_actor(
+            self.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
+        )
+        self.pretrain_loss = losses[-1] if losses else float("nan")
+        log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), self.pretrain_loss)
 
     def guided(self, policy):
         return HumanGuidance(policy, self.human)

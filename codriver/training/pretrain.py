@@ -1,9 +1,15 @@
-"""Pre-training loop (BC): epochs of minibatches over a demonstration set (take-over thesis §4.6).
+"""Pre-training (BC): epochs of minibatches over a demonstration set.
 
-The actor is the PPO actor of ``network`` (TanhNormal), so ``loss_bc`` is the negative
-log-likelihood of the expert's actions (``codriver.losses.bc.BCLoss``) and the result can seed a
-PPO run. One "batch" of the run loop is one epoch; frames count demonstration samples seen, so
-``eval.every_frames`` and ``checkpoint.every_frames`` keep their meaning.
+``PretrainTrainer`` is the ``algo=bc`` loop (take-over thesis §4.6): the actor is the PPO actor of
+``network`` (TanhNormal), so ``loss_bc`` is the negative log-likelihood of the expert's actions
+(``codriver.losses.bc.BCLoss``) and the result can seed a PPO run. One "batch" of the run loop is
+one epoch; frames count demonstration samples seen, so ``eval.every_frames`` and
+``checkpoint.every_frames`` keep their meaning.
+
+``pretrain_actor`` is the supervised pre-initialisation of the TD3 family's deterministic actor
+before reinforcement learning starts (Hug-DRL, Experiment A: "supervised learning pre-initializes
+every single policy network"): the same ``BCLoss``, which is the squared error
+(pi(s) - a_expert)^2 for a deterministic actor.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
 from codriver.collectors.factory import replay_buffer
+from codriver.losses.bc import BCLoss
 from codriver.training.common import Trainer, derived_seed
 from codriver.training.demonstrations import demonstration_set, normalize_observations
 
@@ -55,17 +62,39 @@ class PretrainTrainer(Trainer):
             yield self.demos
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        algo = self.cfg.algo
-        opt = self.optim["loss_bc"]
-        total, count = 0.0, 0
-        for minibatch in self.minibatches:
-            out = self.loss(minibatch)
-            opt.zero_grad(set_to_none=True)
-            out["loss_bc"].backward()
-            if algo.max_grad_norm is not None:
-                torch.nn.utils.clip_grad_norm_(self.loss.param_groups()["loss_bc"], algo.max_grad_norm)
-            opt.step()
-            self.loss.step()
-            total += out["loss_bc"].detach()
-            count += 1
-        return {"loss_bc": float(total) / max(count, 1), "bc_coefficient": self.loss.coefficient}
+        loss_bc = bc_epoch(self.loss, self.optim["loss_bc"], self.minibatches, self.cfg.algo.max_grad_norm)
+        return {"loss_bc": loss_bc, "bc_coefficient": self.loss.coefficient}
+
+
+def bc_epoch(loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_grad_norm: float | None) -> float:
+    """One pass of ``loss_bc`` steps over the disjoint ``minibatches``; the mean loss of the pass."""
+    total, count = 0.0, 0
+    for minibatch in minibatches:
+        out = loss(minibatch)
+        optimizer.zero_grad(set_to_none=True)
+        out["loss_bc"].backward()
+        if max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(loss.param_groups()["loss_bc"], max_grad_norm)
+        optimizer.step()
+        loss.step()
+        total += out["loss_bc"].detach()
+        count += 1
+    return float(total) / max(count, 1)
+
+
+def pretrain_actor(
+    actor, demos: TensorDictBase, *, epochs: int, batch_size: int, lr: float, max_grad_norm: float | None = None
+) -> list[float]:
+    """Fit ``actor`` to ``demos`` ([N] observation, action; observations already normalised) by
+    ``epochs`` passes of Adam steps on ``BCLoss``; returns the mean loss of each pass."""
+    if epochs < 0:
+        raise ValueError(f"algo.pretrain.epochs must be >= 0, got {epochs}")
+    if demos.numel() < 1:
+        raise ValueError("algo.pretrain: the demonstration set is empty")
+    loss = BCLoss(actor)
+    optimizer = torch.optim.Adam(loss.param_groups()["loss_bc"], lr=lr)
+    minibatches = replay_buffer(
+        demos.numel(), min(batch_size, demos.numel()), demos.device, without_replacement=True
+    )
+    minibatches.extend(demos)
+    return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]

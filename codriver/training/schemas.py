@@ -79,6 +79,30 @@ class ExplorationSchema:
 
 
 @dataclass
+class DemonstrationSchema:
+    """Where demonstrations come from: a saved set (``path``) or ``frames`` recorded on the fly by
+    the env's expert (``source``) into ``<run dir>/demonstrations``."""
+
+    path: Optional[str] = None
+    frames: int = 65_536
+    source: str = "autopilot"
+
+
+@dataclass
+class ActorPretrainSchema:
+    """Supervised pre-initialisation of the TD3 family's actor before reinforcement learning
+    (Hug-DRL, Experiment A): ``epochs`` passes of squared-error BC over the demonstrations
+    (``codriver.training.pretrain.pretrain_actor``); off unless ``enabled``."""
+
+    enabled: bool = False
+    epochs: int = 20
+    batch_size: int = 256
+    lr: float = 1e-3
+    max_grad_norm: Optional[float] = 1.0
+    demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
+
+
+@dataclass
 class TD3AlgoSchema:
     """Off-policy TD3 family: replay buffer on the env's device, delayed actor, soft targets;
     ``init_random_frames`` of uniform actions before the first update."""
@@ -97,6 +121,7 @@ class TD3AlgoSchema:
     max_grad_norm: Optional[float] = None
     requires_human: bool = False
     exploration: ExplorationSchema = field(default_factory=ExplorationSchema)
+    pretrain: ActorPretrainSchema = field(default_factory=ActorPretrainSchema)
     loss: TD3LossSchema = field(default_factory=TD3LossSchema)
 
 
@@ -108,16 +133,6 @@ class HugTD3AlgoSchema(TD3AlgoSchema):
     requires_human: bool = True
     intervention_penalty: Optional[float] = None
     loss: HugTD3LossSchema = field(default_factory=HugTD3LossSchema)
-
-
-@dataclass
-class DemonstrationSchema:
-    """Where demonstrations come from: a saved set (``path``) or ``frames`` recorded on the fly by
-    the env's expert (``source``) into ``<run dir>/demonstrations``."""
-
-    path: Optional[str] = None
-    frames: int = 65_536
-    source: str = "autopilot"
 
 
 @dataclass

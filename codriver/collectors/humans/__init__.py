@@ -2,6 +2,12 @@
 
 from codriver.collectors.humans.base import Expert, HumanSource
 from codriver.collectors.humans.experts import AutopilotExpert, road_edge_trigger
+from codriver.collectors.humans.participants import (
+    ParticipantPopulation,
+    ParticipantRanges,
+    TimeToCollisionTrigger,
+    sample_participants,
+)
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, PygameJoystick, Rate, WheelHuman
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
@@ -17,14 +23,18 @@ __all__ = [
     "HumanSource",
     "KeyboardHuman",
     "KeyboardWindow",
+    "ParticipantPopulation",
+    "ParticipantRanges",
     "PopulationRanges",
     "PygameJoystick",
     "Rate",
     "RecordedHuman",
     "SimulatedHuman",
     "StateTrigger",
+    "TimeToCollisionTrigger",
     "WheelHuman",
     "road_edge_trigger",
+    "sample_participants",
     "sample_drivers",
     "split_episodes",
 ]
