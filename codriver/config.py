@@ -14,7 +14,7 @@ schemas:
 | ``network`` | ``network`` | ``codriver.networks.NetworkSpec`` |
 | ``collector`` | ``collector`` | ``codriver.collectors.factory.CollectorSpec`` |
 | ``logger`` | ``mcap_logger``, ``no_logger`` | a ``torchrl`` ``Logger`` or ``None`` |
-| ``human`` | ``no_human``, ``simulated_human`` | a human source for guided algorithms |
+| ``human`` | ``no_human``, ``simulated_human``, ``participant_population`` | a human source for guided algorithms |
 
 Each default is stated once: ``network`` and ``collector`` are their classes (dataclasses) with a
 ``_target_``, as the env schemas are the scenario configs; the loss and human schemas are generated
@@ -28,6 +28,7 @@ from their classes' signatures (``signature_schema``); the values of the run-lev
 from __future__ import annotations
 
 import collections.abc
+import dataclasses
 import inspect
 import types
 import typing
@@ -40,6 +41,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from codriver.collectors.factory import CollectorSpec
+from codriver.collectors.humans.participants import ParticipantPopulation, ParticipantRanges
 from codriver.collectors.humans.simulated import DeviationTrigger, SimulatedHuman
 from codriver.envs.config import LaneChangeConfig, OvertakeConfig, RaceConfig, TorConfig
 from codriver.envs.presets import hydra_nodes
@@ -245,6 +247,28 @@ SimulatedHumanSchema = signature_schema(
 spec and the seed are given at run time)."""
 
 
+ParticipantRangesSchema = make_dataclass(
+    "ParticipantRangesSchema",
+    [
+        ("_target_", str, field(default=f"{ParticipantRanges.__module__}.ParticipantRanges")),
+        ("_convert_", str, field(default="all")),
+    ]
+    + [(f.name, List[float], _config_field(f.default)) for f in dataclasses.fields(ParticipantRanges)],
+)
+"""``ParticipantRanges``: a [low, high] list per trait."""
+ParticipantRangesSchema.__module__ = __name__
+ParticipantPopulationSchema = signature_schema(
+    ParticipantPopulation,
+    module=__name__,
+    partial=True,
+    required=("step_s",),
+    exclude=("action_spec", "seed", "extra_triggers"),
+    nested=(("ranges", ParticipantRangesSchema),),
+)
+"""``codriver.collectors.humans.ParticipantPopulation`` around the env's expert (the expert, the
+action spec and the session seed are given at run time)."""
+
+
 @dataclass
 class ProgressSchema:
     """Console progress (``codriver.logger.progress.TrainProgress``): a bar on a TTY, else a log line."""
@@ -359,6 +383,7 @@ _SCHEMAS: list[tuple[str | None, str, type]] = [
     ("logger", "no_logger", NoLoggerSchema),
     ("human", "no_human", NoHumanSchema),
     ("human", "simulated_human", SimulatedHumanSchema),
+    ("human", "participant_population", ParticipantPopulationSchema),
 ]
 
 

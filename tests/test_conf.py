@@ -155,6 +155,9 @@ def test_experiment_presets_build(experiment, tmp_path):
         cfg.algo.minibatch_size = 32
     if "demonstrations" in cfg.algo:
         cfg.algo.demonstrations.frames = 64
+    if cfg.algo.get("pretrain", {}).get("enabled"):
+        cfg.algo.pretrain.demonstrations.frames = 64
+        cfg.algo.pretrain.epochs = 1
     trainer = _build(cfg, tmp_path)
     with torch.no_grad():
         action = trainer.eval_policy(trainer.env.reset()).get("action")

@@ -21,6 +21,7 @@ hydra:
       Subcommands:
         ${hydra.help.app_name} checkpoint=<run dir> [key=value ...]     evaluate (this help)
         ${hydra.help.app_name} summarize <multirun dir> [key=value ...] mean and interval per configuration of a sweep
+        ${hydra.help.app_name} study <multirun dir> [key=value ...]     the Hug-DRL comparison of a hug_drl_study multirun
         ${hydra.help.app_name} recover <file.mcap> [out=<file.mcap>]    salvage the log of a killed run
         ${hydra.help.app_name} export <run dir> out=<policy.pt>         a run's policy as one small file
         ${hydra.help.app_name} reference track=<CSV or name> [line=min_curvature]  the car's reference lap time

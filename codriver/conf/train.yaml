@@ -65,6 +65,13 @@ hydra:
         logger=none              no log file; the console progress stays
         human=none               nobody guides the agent (guided algorithms switch it to simulated)
         human=simulated          scripted human: the autopilot takes over when the agent deviates
+        human=population         study participants: the expert with a delay, noise, bias, misses, fatigue
+        study_method=hug_td3     (in +experiment=hug_drl_study) Hug-DRL guided by the participants
+        study_method=iarl_td3    IA-RL guided by the participants
+        study_method=hirl_td3    HI-RL guided by the participants
+        study_method=td3         vanilla TD3, unguided
+        study_scale=full         (in +experiment=hug_drl_study) 50 000 frames per run, 16 test episodes
+        study_scale=small        minutes per run: checks the study end to end
         scale=full               the chosen groups' sizes as they are
         scale=smoke              seconds-long runs of any algo: small batches, evaluations, road banks
         hydra/launcher=basic     Hydra's sequential launcher (with -m: one job after the other)
@@ -79,6 +86,7 @@ hydra:
         +experiment=tor_ppo      PPO on the take-over scenario
         +experiment=tor_gail     GAIL + PPO on the take-over scenario (thesis)
         +experiment=overtake_td3 TD3 on the overtaking scenario (env.layout=test1 ... test5 to test)
+        +experiment=hug_drl_study  Hug-DRL's study: 4 methods x 5 seeds, one multirun, then the test layouts
         +experiment=lane_change_ppo  PPO with the lane-change paper's 500-300-100 tanh networks
 
       Hyper-parameter presets of the TD3 family (add with +hparams=<name>):

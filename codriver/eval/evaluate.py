@@ -377,12 +377,17 @@ def export(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int | None:
-    """Console entry point: ``summarize``, ``recover``, ``export`` and ``reference`` subcommands, else the Hydra app."""
+    """Console entry point: the ``summarize``, ``study``, ``recover``, ``export`` and ``reference``
+    subcommands, else the Hydra app."""
     args = sys.argv[1:] if argv is None else argv
     if args and args[0] == "summarize":
         from codriver.eval.summarize import main as summarize_main
 
         return summarize_main(args[1:])
+    if args and args[0] == "study":
+        from codriver.eval.study import main as study_main
+
+        return study_main(args[1:])
     if args and args[0] == "recover":
         return recover(args[1:])
     if args and args[0] == "export":

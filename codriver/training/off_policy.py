@@ -18,6 +18,7 @@ box (human guidance, when there is one, still applies) and no update runs.
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any
 
 import torch
@@ -28,8 +29,8 @@ from torchrl.envs import ExplorationType, exploration_type
 
 from codriver.collectors.factory import exploration_policy, replay_buffer
 from codriver.collectors.guidance import HumanGuidance
-from codriver.keys import ACTION, DONE, NEXT
-from codriver.losses.hirl import InterventionStartPenalty
+from codriver.keys import ACTION, DONE, HUMAN_INTERVENE, INFO, NEXT, REWARD
+from codriver.losses.hirl import InterventionStartPenalty, intervention_starts
 from codriver.losses.hug_td3 import HugTD3Loss
 from codriver.training.common import Trainer, derived_seed
 from codriver.training.demonstrations import demonstration_set, normalize_observations
@@ -103,8 +104,7 @@ class OffPolicyTrainer(Trainer):
         losses = pretrain_actor(
             self.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
         )
-        self.pretrain_loss = losses[-1] if losses else float("nan")
-        log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), self.pretrain_loss)
+        log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
 
     def guided(self, policy):
         return HumanGuidance(policy, self.human)
@@ -147,7 +147,11 @@ class OffPolicyTrainer(Trainer):
         self.noise.step(frames)
         if isinstance(self.loss, HugTD3Loss):  # l of eq. (9): training episodes completed so far
             self.loss.set_learning_episode(int(self.loss.learning_episode) + int(batch.get((NEXT, DONE)).sum()))
-        metrics: dict[str, float] = {"sigma": float(self.noise.sigma), "buffer": float(len(self.buffer))}
+        metrics: dict[str, float] = {
+            "sigma": float(self.noise.sigma),
+            "buffer": float(len(self.buffer)),
+            **self.study_stats(batch),
+        }
         if warm or len(self.buffer) < algo.batch_size:
             return metrics
         sums: dict[str, torch.Tensor] = {}
@@ -171,6 +175,24 @@ class OffPolicyTrainer(Trainer):
             n = algo.updates_per_batch if key == "loss_qvalue" else max(actor_updates, 1)
             metrics[key] = float(value) / n
         return metrics
+
+    def study_stats(self, batch: TensorDictBase) -> dict[str, float]:
+        """What Hug-DRL reports during training: the mean reward per step, the mean length (steps) of
+        the episodes that ended in ``batch`` (NaN if none), and with a human the share of guided steps
+        and the number of interventions started (``intervention_starts``; the first step of a batch
+        counts as a start where J holds, so an intervention spanning two batches counts twice)."""
+        stats = {"reward_per_step": float(batch.get((NEXT, REWARD)).float().mean())}
+        done = batch.get((NEXT, DONE))
+        time_s = batch.get((NEXT, INFO, "time"), None)
+        if time_s is not None:
+            ended = time_s[done]
+            stats["episode_length"] = float((ended / self.cfg.env.dt_s).round().mean()) if ended.numel() else math.nan
+        intervene = batch.get(HUMAN_INTERVENE, None)
+        if intervene is not None:
+            starts, _ = intervention_starts(intervene, done, time_dim=batch.ndim - 1)
+            stats["intervention_rate"] = float(intervene.float().mean())
+            stats["intervention_starts"] = float(starts.sum())
+        return stats
 
     def _restart_env(self) -> None:
         super()._restart_env()

@@ -21,6 +21,7 @@ from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
 from codriver.collectors.factory import replay_buffer
+from codriver.keys import ACTION
 from codriver.losses.bc import BCLoss
 from codriver.training.common import Trainer, derived_seed
 from codriver.training.demonstrations import demonstration_set, normalize_observations
@@ -87,14 +88,13 @@ def pretrain_actor(
 ) -> list[float]:
     """Fit ``actor`` to ``demos`` ([N] observation, action; observations already normalised) by
     ``epochs`` passes of Adam steps on ``BCLoss``; returns the mean loss of each pass."""
-    if epochs < 0:
-        raise ValueError(f"algo.pretrain.epochs must be >= 0, got {epochs}")
+    if epochs < 1:
+        raise ValueError(f"algo.pretrain.epochs must be >= 1, got {epochs}")
     if demos.numel() < 1:
         raise ValueError("algo.pretrain: the demonstration set is empty")
     loss = BCLoss(actor)
     optimizer = torch.optim.Adam(loss.param_groups()["loss_bc"], lr=lr)
-    minibatches = replay_buffer(
-        demos.numel(), min(batch_size, demos.numel()), demos.device, without_replacement=True
-    )
+    device = demos.get(ACTION).device
+    minibatches = replay_buffer(demos.numel(), min(batch_size, demos.numel()), device, without_replacement=True)
     minibatches.extend(demos)
     return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]

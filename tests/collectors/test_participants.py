@@ -198,3 +198,8 @@ def test_bad_configuration_names_the_problem():
         ParticipantRanges(reaction_delay_s=(0.5, 0.1))
     with pytest.raises(ValueError, match="no intervention rule"):
         ParticipantPopulation(StepExpert(), step_s=STEP_S, **NO_RULES)
+
+
+def test_time_to_collision_rule_without_traffic_names_the_fix():
+    with pytest.raises(KeyError, match="ttc_limit_s=null"):
+        TimeToCollisionTrigger(2.0)(TensorDict({}, [3]), torch.zeros(3, 2))

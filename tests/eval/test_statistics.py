@@ -133,3 +133,33 @@ def test_bootstrap_coverage_is_near_nominal():
         for ci in (bootstrap_ci(rng.normal(size=40), method="percentile", n_resamples=999, seed=k) for k in range(100))
     )
     assert 85 <= covered <= 100  # 95 expected; binomial sd 2.2
+
+
+def test_welch_anova_of_two_groups_matches_r_on_the_sleep_data():
+    # R: t.test(extra ~ group, data = sleep) (Welch): t = -1.8608, df = 17.776, p-value = 0.07939;
+    # oneway.test(extra ~ group, data = sleep) gives F = t^2 on (1, 17.776) df with the same p.
+    from codriver.eval.statistics import welch_anova
+
+    r = welch_anova(SLEEP_1, SLEEP_2)
+    assert r.statistic == pytest.approx(1.8608**2, rel=1e-4)
+    assert (r.df_between, r.df_within) == pytest.approx((1.0, 17.776), abs=1e-3)
+    assert r.p_value == pytest.approx(0.07939, abs=1e-5)
+
+
+def test_hedges_g_closed_form():
+    from codriver.eval.statistics import hedges_g
+
+    # d = (2 - 5) / 1 = -3, df = 4: J = Gamma(2) / (sqrt(2) Gamma(3/2)) = 1 / (sqrt(2) sqrt(pi) / 2) = sqrt(2 / pi)
+    assert hedges_g([1, 2, 3], [4, 5, 6]) == pytest.approx(-3 * math.sqrt(2 / math.pi))
+    a, b = np.arange(40.0), np.arange(40.0) + 5
+    assert hedges_g(a, b) == pytest.approx(cohens_d(a, b) * (1 - 3 / (4 * 78 - 1)), rel=1e-4)  # Hedges' approximation
+
+
+def test_holm_adjusted_p_values_by_hand():
+    from codriver.eval.statistics import holm_adjust
+
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04 -> running max 0.02, 0.03, 0.06, 0.06
+    assert holm_adjust([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert holm_adjust([0.6, 0.9]) == pytest.approx([1.0, 1.0])
+    with pytest.raises(ValueError, match="\\[0, 1\\]"):
+        holm_adjust([0.5, 1.5])

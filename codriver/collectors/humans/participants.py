@@ -44,7 +44,12 @@ class TimeToCollisionTrigger:
         self.key = key
 
     def __call__(self, td: TensorDictBase, expert_action: torch.Tensor) -> torch.Tensor:
-        ttc_s = td.get(self.key)
+        ttc_s = td.get(self.key, None)
+        if ttc_s is None:
+            raise KeyError(
+                f"TimeToCollisionTrigger: the td has no {self.key!r} (a traffic scenario's fact); "
+                "on a scenario without traffic set human.ttc_limit_s=null"
+            )
         return ttc_s.reshape(ttc_s.shape[0], -1).amin(dim=-1) < self.limit_s
 
 

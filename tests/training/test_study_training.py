@@ -1,0 +1,91 @@
+"""What the Hug-DRL study adds to the off-policy loop: the actor's supervised pre-initialisation on
+the expert's demonstrations, and the training statistics the study reports."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from hydra import compose, initialize_config_module
+from tensordict import TensorDict
+
+from codriver.config import register
+from codriver.keys import DONE, HUMAN_INTERVENE, INFO, NEXT, OBSERVATION, REWARD
+from codriver.training import trainer_class
+from codriver.training.pretrain import pretrain_actor
+
+register()
+
+
+def _trainer(tmp_path, *overrides):
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        cfg = compose(
+            "train",
+            overrides=[
+                "+experiment=smoke",
+                "torch_threads=1",
+                "algo=td3",
+                "logger=none",
+                "eval.episodes=1",
+                *overrides,
+            ],
+        )
+    return trainer_class(cfg.algo.family)(cfg, tmp_path)
+
+
+def _mse_to(actor, demos):
+    with torch.no_grad():
+        return float(((actor(demos.select(OBSERVATION).clone()).get("action") - demos.get("action")) ** 2).mean())
+
+
+def test_pre_initialised_actor_imitates_the_expert_and_the_targets_start_from_it(tmp_path):
+    pretrain = ["algo.pretrain.enabled=true", "algo.pretrain.demonstrations.frames=256", "algo.pretrain.epochs=40"]
+    trainer = _trainer(tmp_path / "pre", *pretrain)
+    fresh = _trainer(tmp_path / "fresh")
+    demos = TensorDict.load_memmap(tmp_path / "pre" / "demonstrations" / "data").reshape(-1)
+    loc, scale = trainer.obs_norm
+    demos.set(OBSERVATION, (demos.get(OBSERVATION) - loc) / scale)
+    assert _mse_to(trainer.actor, demos) < 0.5 * _mse_to(fresh.actor, demos)
+    for name, value in trainer.loss.target_actor_network_params.flatten_keys().items():
+        assert torch.equal(value, trainer.loss.actor_network_params.flatten_keys()[name]), name
+
+
+def test_pretrain_fits_a_linear_expert_and_rejects_no_epochs():
+    generator = torch.Generator().manual_seed(0)
+    obs = torch.randn(512, 3, generator=generator)
+    demos = TensorDict({OBSERVATION: obs, "action": torch.tanh(obs @ torch.tensor([[0.5], [-0.3], [0.2]]))}, [512])
+    actor = _trainer_free_actor()
+    losses = pretrain_actor(actor, demos, epochs=60, batch_size=64, lr=3e-3)
+    assert losses[-1] < 0.05 * losses[0] and _mse_to(actor, demos) < 1e-3
+    try:
+        pretrain_actor(actor, demos, epochs=0, batch_size=64, lr=1e-3)
+    except ValueError as error:
+        assert "algo.pretrain.epochs" in str(error)
+    else:
+        raise AssertionError("epochs=0 must be rejected")
+
+
+def _trainer_free_actor():
+    from torchrl.data import Bounded
+
+    from codriver.networks import NetworkSpec
+
+    torch.manual_seed(0)
+    return NetworkSpec().td3_actor(3, Bounded(-torch.ones(1), torch.ones(1), shape=(1,)))
+
+
+def test_study_statistics_of_a_batch(tmp_path):
+    trainer = _trainer(tmp_path)
+    dt_s = trainer.cfg.env.dt_s
+    reward = torch.tensor([[1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, -2.0]]).unsqueeze(-1)
+    done = torch.tensor([[False, True, False, False], [False, False, False, True]]).unsqueeze(-1)
+    time_s = torch.tensor([[5, 6, 1, 2], [1, 2, 3, 4]]).unsqueeze(-1) * dt_s
+    intervene = torch.tensor([[True, True, False, True], [False, True, True, False]]).unsqueeze(-1)
+    batch = TensorDict(
+        {NEXT: {REWARD: reward, DONE: done, INFO: {"time": time_s}}, HUMAN_INTERVENE: intervene}, batch_size=[2, 4]
+    )
+    stats = trainer.study_stats(batch)
+    assert stats["reward_per_step"] == math.fsum([1, 2, 3, 4, 0, 0, 0, -2]) / 8
+    assert stats["episode_length"] == (6 + 4) / 2  # the episodes that ended: 6 and 4 steps
+    assert stats["intervention_rate"] == 5 / 8
+    assert stats["intervention_starts"] == 3  # slot 0: steps 0 and 3 (a new episode); slot 1: step 1
