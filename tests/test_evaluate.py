@@ -32,6 +32,7 @@ from codriver.eval.evaluate import (
     policy_file,
 )
 from codriver.eval.report import aligned_table, format_number
+from codriver.eval.study import StudyArgs
 from codriver.eval.summarize import SummarizeArgs
 from codriver.logger.reader import read_messages, read_scalars, schema_names
 from codriver.train import run
@@ -250,7 +251,12 @@ def test_help_lists_every_evaluation_key_group_option_and_subcommand(monkeypatch
     assert "schema" not in text and "algo=" not in text  # no internal group, not the training help
 
 
-SUBCOMMAND_ARGS = [("summarize", SummarizeArgs, "dir"), ("recover", RecoverArgs, "file"), ("export", ExportArgs, "run")]
+SUBCOMMAND_ARGS = [
+    ("summarize", SummarizeArgs, "dir"),
+    ("study", StudyArgs, "dir"),
+    ("recover", RecoverArgs, "file"),
+    ("export", ExportArgs, "run"),
+]
 
 
 @pytest.mark.parametrize("command,schema,positional", SUBCOMMAND_ARGS)

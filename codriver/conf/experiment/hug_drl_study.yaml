@@ -21,8 +21,6 @@ env:
 algo:
   pretrain:
     enabled: true
-logger:
-  flush_every_s: 30.0
 hydra:
   mode: MULTIRUN
   sweeper:
