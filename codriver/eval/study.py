@@ -10,7 +10,7 @@ Per method (the run's ``algo.name``), over its seeds:
   (100 (m - m_TD3) / |m_TD3|) beside the paper's +31.9 / +14.2 / +7.1 %;
 - one-way ANOVA and Welch's ANOVA of the asymptotic rewards over methods, pairwise Welch t-tests
   with Holm-adjusted p-values and Hedges' g;
-- interventions per training episode (started interventions / ended episodes);
+- interventions started per 1000 training steps and the share of steps the human drove;
 - success (reached the end) and collision rates on every test layout (``eval/<layout>/summary.json``
   written by ``codriver.eval.test_layouts``).
 
@@ -46,7 +46,7 @@ PAPER_IMPROVEMENT_PCT = {"hug_td3": 31.9, "iarl_td3": 14.2, "hirl_td3": 7.1}
 """Hug-DRL (Wu et al.), Experiment A: asymptotic reward over vanilla TD3, %."""
 LAYOUT_RATES = {"success": "reached_end", "collision": "collision"}
 """Rates per test layout: the share of episodes that reached the end, that ended in a collision."""
-CURVES = ("train/reward_per_step", "train/episode_length", "train/intervention_starts", "train/episodes")
+CURVES = ("train/reward_per_step", "train/episode_length", "train/intervention_starts", "train/intervention_rate")
 
 
 @dataclass
@@ -77,11 +77,17 @@ class StudyRun:
             return math.nan
         return float(values[-max(1, math.ceil(fraction * values.size)) :].mean())
 
-    def interventions_per_episode(self) -> float:
-        starts, episodes = self.curve("train/intervention_starts")[1], self.curve("train/episodes")[1]
-        if not starts.size or not np.nansum(episodes):
+    def interventions_per_1k_steps(self) -> float:
+        """Interventions started per 1000 training frames (episodes may outlast a short run, so not
+        per episode)."""
+        frames, starts = self.curve("train/intervention_starts")
+        if not starts.size or not frames[-1]:
             return math.nan
-        return float(np.nansum(starts) / np.nansum(episodes))
+        return float(1000.0 * np.nansum(starts) / frames[-1])
+
+    def guided_share(self) -> float:
+        """The share of training steps the human drove (mean of the batches' ``intervention_rate``)."""
+        return self.mean_of("train/intervention_rate")
 
 
 def load_study(multirun_dir: str | os.PathLike, mcap_name: str = "run.mcap") -> tuple[list[StudyRun], list[str]]:
@@ -91,8 +97,8 @@ def load_study(multirun_dir: str | os.PathLike, mcap_name: str = "run.mcap") -> 
     for run_dir in find_runs(multirun_dir):
         cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
         mcap = run_dir / mcap_name
-        if not mcap.is_file():
-            skipped.append(f"{run_dir}: no {mcap_name}")
+        if not mcap.is_file() or not (run_dir / "checkpoints" / "last.pt").is_file():
+            skipped.append(f"{run_dir}: not finished (no {mcap_name} or checkpoints/last.pt)")
             continue
         series = read_scalars(mcap, topics)
         curves = {
@@ -150,7 +156,8 @@ def study_report(runs: list[StudyRun], *, asymptote_fraction: float = 0.2, seed:
             "asymptotic_reward_per_seed": asymptotic[m],
             "over_td3_pct": over_td3 if over_td3 is None or math.isfinite(over_td3) else None,
             "paper_over_td3_pct": PAPER_IMPROVEMENT_PCT.get(m),
-            "interventions_per_episode": _mean_std([r.interventions_per_episode() for r in rs]),
+            "interventions_per_1k_steps": _mean_std([r.interventions_per_1k_steps() for r in rs]),
+            "guided_share": _mean_std([r.guided_share() for r in rs]),
             "layouts": {
                 layout: {
                     "success": _mean_std(
@@ -212,11 +219,12 @@ def markdown(report: dict) -> str:
                 ci,
                 over,
                 paper,
-                _cell(*r["interventions_per_episode"]),
+                _cell(*r["interventions_per_1k_steps"]),
+                _cell(*r["guided_share"]),
             ]
         )
     header = ["method", "seeds", "reward/step", "episode length", f"asymptotic reward (last {pct:g} %)",
-              "95% bootstrap CI", "vs TD3", "paper vs TD3", "interventions/episode"]  # fmt: skip
+              "95% bootstrap CI", "vs TD3", "paper vs TD3", "interventions/1k steps", "guided share"]  # fmt: skip
     lines += [aligned_table(header, rows), ""]
     tests = report["tests"]
     if tests:

@@ -92,6 +92,7 @@ class OffPolicyTrainer(Trainer):
         self._policy = self.warmup if self.human is None else self.guided(self.warmup)
         self.buffer = replay_buffer(algo.buffer_size, algo.batch_size, self.device)
         self.value_updates = 0
+        self.intervention_carry: torch.Tensor | None = None  # J and not done at the last step of the last batch
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
 
@@ -179,8 +180,8 @@ class OffPolicyTrainer(Trainer):
     def study_stats(self, batch: TensorDictBase) -> dict[str, float]:
         """What Hug-DRL reports during training: the mean reward per step, the mean length (steps) of
         the episodes that ended in ``batch`` (NaN if none), and with a human the share of guided steps
-        and the number of interventions started (``intervention_starts``; the first step of a batch
-        counts as a start where J holds, so an intervention spanning two batches counts twice)."""
+        and the number of interventions started (an intervention running on from the previous batch
+        is not counted again)."""
         stats = {"reward_per_step": float(batch.get((NEXT, REWARD)).float().mean())}
         done = batch.get((NEXT, DONE))
         time_s = batch.get((NEXT, INFO, "time"), None)
@@ -189,13 +190,16 @@ class OffPolicyTrainer(Trainer):
             stats["episode_length"] = float((ended / self.cfg.env.dt_s).round().mean()) if ended.numel() else math.nan
         intervene = batch.get(HUMAN_INTERVENE, None)
         if intervene is not None:
-            starts, _ = intervention_starts(intervene, done, time_dim=batch.ndim - 1)
+            starts, self.intervention_carry = intervention_starts(
+                intervene, done, time_dim=batch.ndim - 1, previous=self.intervention_carry
+            )
             stats["intervention_rate"] = float(intervene.float().mean())
             stats["intervention_starts"] = float(starts.sum())
         return stats
 
     def _restart_env(self) -> None:
         super()._restart_env()
+        self.intervention_carry = None
         if self.penalty is not None:  # the next batch starts new episodes: nothing carries over
             self.penalty.reset()
 

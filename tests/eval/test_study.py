@@ -25,10 +25,12 @@ def _job(job_dir, method, seed, final, success):
         step = 128 * (batch + 1)
         logger.log_scalar("train/reward_per_step", final if batch == 4 else 0.0, step=step)
         logger.log_scalar("train/episode_length", 10.0 * (batch + 1), step=step)
-        logger.log_scalar("train/episodes", 2.0, step=step)
         if method != "td3":
-            logger.log_scalar("train/intervention_starts", float(batch), step=step)  # 0+1+2+3+4 = 10 over 10 episodes
+            logger.log_scalar("train/intervention_starts", float(batch), step=step)  # 0+1+2+3+4 = 10 in 640 frames
+            logger.log_scalar("train/intervention_rate", 0.1 * batch, step=step)
     logger.shutdown()
+    (job_dir / "checkpoints").mkdir()
+    (job_dir / "checkpoints" / "last.pt").write_bytes(b"")
     layout = job_dir / "eval" / "test1"
     layout.mkdir(parents=True)
     (layout / "summary.json").write_text(json.dumps({"mean": {"reached_end": success, "collision": 1 - success}}))
@@ -55,8 +57,9 @@ def test_the_report_holds_the_hand_computed_comparison(study):
     assert methods["td3"]["over_td3_pct"] is None and methods["hug_td3"]["paper_over_td3_pct"] == 31.9
     assert methods["hug_td3"]["reward_per_step"][0] == pytest.approx(5.0 / 5)  # the mean of 0, 0, 0, 0, 5 ... per seed
     assert methods["hug_td3"]["episode_length"][0] == pytest.approx(30.0)
-    assert methods["hug_td3"]["interventions_per_episode"][0] == pytest.approx(10 / 10)
-    assert math.isnan(methods["td3"]["interventions_per_episode"][0])
+    assert methods["hug_td3"]["interventions_per_1k_steps"][0] == pytest.approx(1000 * 10 / 640)
+    assert methods["hug_td3"]["guided_share"][0] == pytest.approx(0.2)  # (0 + 0.1 + 0.2 + 0.3 + 0.4) / 5
+    assert math.isnan(methods["td3"]["interventions_per_1k_steps"][0])
     assert methods["td3"]["layouts"]["test1"]["success"][0] == pytest.approx((0.5 + 1 + 1) / 3)
     # SS_between = 54 (df 2), SS_within = 6 (df 6): F = 27
     assert report["tests"]["anova"]["statistic"] == pytest.approx(27.0)
@@ -64,6 +67,12 @@ def test_the_report_holds_the_hand_computed_comparison(study):
     assert len(pairs) == 3 and all(p["p_holm"] >= p["p"] for p in pairs)
     first = next(p for p in pairs if (p["a"], p["b"]) == ("hug_td3", "iarl_td3"))
     assert first["hedges_g"] == pytest.approx(-3 * math.sqrt(2 / math.pi))  # d = -3, df = 4
+
+
+def test_unfinished_runs_are_skipped(study):
+    (study / "td3_0" / "checkpoints" / "last.pt").unlink()
+    runs, skipped = load_study(study)
+    assert len(runs) == 8 and len(skipped) == 1 and "td3_0" in skipped[0]
 
 
 def test_the_asymptote_averages_the_last_fraction_of_batches(study):

@@ -89,3 +89,5 @@ def test_study_statistics_of_a_batch(tmp_path):
     assert stats["episode_length"] == (6 + 4) / 2  # the episodes that ended: 6 and 4 steps
     assert stats["intervention_rate"] == 5 / 8
     assert stats["intervention_starts"] == 3  # slot 0: steps 0 and 3 (a new episode); slot 1: step 1
+    again = trainer.study_stats(batch)  # slot 0 intervened on at the end of the last batch: step 0 is no start
+    assert again["intervention_starts"] == 2
