@@ -203,3 +203,26 @@ def test_bad_configuration_names_the_problem():
 def test_time_to_collision_rule_without_traffic_names_the_fix():
     with pytest.raises(KeyError, match="ttc_limit_s=null"):
         TimeToCollisionTrigger(2.0)(TensorDict({}, [3]), torch.zeros(3, 2))
+
+
+def test_a_restored_participant_continues_bit_for_bit():
+    def make():
+        return ParticipantPopulation(
+            lambda td: torch.full((td.batch_size[0], 2), 0.2),
+            extra_triggers=[danger_trigger],
+            **NO_RULES,
+            step_s=STEP_S,
+            num_participants=3,
+            action_spec=SPEC,
+            seed=5,
+        )
+
+    danger = torch.rand(12, 4, generator=torch.Generator().manual_seed(1)) < 0.5
+    human = make()
+    run(human, danger[:6])
+    saved = human.state_dict()
+    expected = run(human, danger[6:])
+    restored = make()
+    restored.load_state_dict(saved)
+    got = run(restored, danger[6:])
+    assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
