@@ -166,6 +166,9 @@ def test_experiment_presets_build(experiment, tmp_path):
         cfg.algo.demonstrations.frames = 64
         if cfg.algo.demonstrations.get("held_out") is not None:  # tor_study: recorded participants, none here
             cfg.algo.demonstrations.path = cfg.algo.demonstrations.held_out = None
+    if cfg.algo.get("pretrain", {}).get("enabled"):
+        cfg.algo.pretrain.demonstrations.frames = 64
+        cfg.algo.pretrain.epochs = 1
     trainer = _build(cfg, tmp_path)
     with torch.no_grad():
         action = trainer.eval_policy(trainer.env.reset()).get("action")

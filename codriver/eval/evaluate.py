@@ -8,7 +8,8 @@
     codriver-eval recover <file.mcap> [out=<out.mcap>]                        # codriver.logger.recover
     codriver-eval export <run dir> out=<policy.pt> [which=best]               # a small policy file
     codriver-eval reference track=<track CSV or name> [line=min_curvature]    # codriver.eval.reference
-    codriver-eval study <participants dir> [runs=<multirun dir>]              # codriver.eval.study
+    codriver-eval hug-study <multirun dir>                                    # codriver.eval.hug_study
+    codriver-eval tor-study <participants dir> [runs=<multirun dir>]          # codriver.eval.tor_pipeline
 
 Every subcommand takes Hydra-style ``key=value`` arguments and ``--help``. An evaluation rebuilds
 the run's policy from ``<run dir>/.hydra/config.yaml`` and ``checkpoints/<which>.pt`` (with the
@@ -383,20 +384,25 @@ def export(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int | None:
-    """Console entry point: ``summarize``, ``recover``, ``export`` and ``reference`` subcommands, else the Hydra app."""
+    """Console entry point: the ``summarize``, ``hug-study``, ``tor-study``, ``recover``, ``export`` and ``reference``
+    subcommands, else the Hydra app."""
     args = sys.argv[1:] if argv is None else argv
     if args and args[0] == "summarize":
         from codriver.eval.summarize import main as summarize_main
 
         return summarize_main(args[1:])
+    if args and args[0] == "hug-study":
+        from codriver.eval.hug_study import main as hug_study_main
+
+        return hug_study_main(args[1:])
     if args and args[0] == "recover":
         return recover(args[1:])
     if args and args[0] == "export":
         return export(args[1:])
-    if args and args[0] == "study":
-        from codriver.eval.study import main as study_main
+    if args and args[0] == "tor-study":
+        from codriver.eval.tor_pipeline import main as tor_study_main
 
-        return study_main(args[1:])
+        return tor_study_main(args[1:])
     if args and args[0] == "reference":
         from codriver.eval.reference import main as reference_main
 

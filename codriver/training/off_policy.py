@@ -9,12 +9,17 @@ replay tuple carries J (eq. 11); the loop counts the training episodes completed
 slots and sets that count on the loss as the learning-episode index l of eq. (9); HI-RL adds
 ``algo.intervention_penalty`` to the reward of every step where an intervention starts.
 
+With ``algo.pretrain.enabled`` the actor is first fitted to the scenario expert's demonstrations
+(supervised pre-initialisation, Hug-DRL Experiment A) and the losses' target networks start from it.
+
 During the first ``algo.init_random_frames`` frames the agent's action is uniform in the action
 box (human guidance, when there is one, still applies) and no update runs.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 import time
 from typing import Any
 
@@ -26,10 +31,14 @@ from torchrl.envs import ExplorationType, exploration_type
 
 from codriver.collectors.factory import exploration_policy, replay_buffer
 from codriver.collectors.guidance import HumanGuidance
-from codriver.keys import ACTION, DONE, NEXT
-from codriver.losses.hirl import InterventionStartPenalty
+from codriver.keys import ACTION, DONE, HUMAN_INTERVENE, INFO, NEXT, REWARD
+from codriver.losses.hirl import InterventionStartPenalty, intervention_starts
 from codriver.losses.hug_td3 import HugTD3Loss
-from codriver.training.common import Trainer
+from codriver.training.common import Trainer, derived_seed
+from codriver.training.demonstrations import demonstration_set, normalize_observations
+from codriver.training.pretrain import pretrain_actor
+
+log = logging.getLogger("codriver.train")
 
 
 class UniformWarmup(TensorDictModuleBase):
@@ -61,6 +70,8 @@ class OffPolicyTrainer(Trainer):
                 f"algo={algo.name} learns from human guidance: choose a human source (human=simulated), not human=none"
             )
         self.actor = self.network.td3_actor(self.obs_dim, self.action_spec).to(self.device)
+        if algo.pretrain.enabled and self.cfg.resume is None:  # a resumed run loads its trained actor
+            self.pretrain_actor()
         qvalue = self.network.qvalue(self.obs_dim, self.action_spec.shape[-1]).to(self.device)
         self.loss = instantiate(algo.loss)(
             actor_network=self.actor,
@@ -91,8 +102,20 @@ class OffPolicyTrainer(Trainer):
         self.update_s = 0.0
         if self.realtime:  # a person drives: the learner runs between frames (learn_until)
             window.idle = self.learn_until
+        self.intervention_carry: torch.Tensor | None = None  # J and not done at the last step of the last batch
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
+
+    def pretrain_actor(self) -> None:
+        """Fit ``self.actor`` to ``algo.pretrain.demonstrations`` (recorded by the env's expert)."""
+        cfg = self.cfg.algo.pretrain
+        recorder = self.base_env(train=True, seed=derived_seed(self.cfg.seed, "demonstrations"))
+        demos = demonstration_set(cfg.demonstrations, recorder, self.run_dir, self.cfg.env.scenario)
+        demos = normalize_observations(demos, self.obs_norm, self.device)
+        losses = pretrain_actor(
+            self.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
+        )
+        log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
 
     def guided(self, policy):
         return HumanGuidance(policy, self.human)
@@ -135,7 +158,11 @@ class OffPolicyTrainer(Trainer):
         self.noise.step(frames)
         if isinstance(self.loss, HugTD3Loss):  # l of eq. (9): training episodes completed so far
             self.loss.set_learning_episode(int(self.loss.learning_episode) + int(batch.get((NEXT, DONE)).sum()))
-        metrics: dict[str, float] = {"sigma": float(self.noise.sigma), "buffer": float(len(self.buffer))}
+        metrics: dict[str, float] = {
+            "sigma": float(self.noise.sigma),
+            "buffer": float(len(self.buffer)),
+            **self.study_stats(batch),
+        }
         if warm or len(self.buffer) < algo.batch_size:
             return metrics
         if self.realtime:  # owed now, run in the window's idle time (learn_until)
@@ -197,8 +224,29 @@ class OffPolicyTrainer(Trainer):
         self._sums, self._counts = {}, {}
         return means
 
+    def study_stats(self, batch: TensorDictBase) -> dict[str, float]:
+        """What Hug-DRL reports during training: the mean reward per step, the mean length (steps) of
+        the episodes that ended in ``batch`` (NaN if none), and with a human the share of guided steps
+        and the number of interventions started (an intervention running on from the previous batch
+        is not counted again)."""
+        stats = {"reward_per_step": float(batch.get((NEXT, REWARD)).float().mean())}
+        done = batch.get((NEXT, DONE))
+        time_s = batch.get((NEXT, INFO, "time"), None)
+        if time_s is not None:
+            ended = time_s[done]
+            stats["episode_length"] = float((ended / self.cfg.env.dt_s).round().mean()) if ended.numel() else math.nan
+        intervene = batch.get(HUMAN_INTERVENE, None)
+        if intervene is not None:
+            starts, self.intervention_carry = intervention_starts(
+                intervene, done, time_dim=batch.ndim - 1, previous=self.intervention_carry
+            )
+            stats["intervention_rate"] = float(intervene.float().mean())
+            stats["intervention_starts"] = float(starts.sum())
+        return stats
+
     def _restart_env(self) -> None:
         super()._restart_env()
+        self.intervention_carry = None
         if self.penalty is not None:  # the next batch starts new episodes: nothing carries over
             self.penalty.reset()
 

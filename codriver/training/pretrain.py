@@ -1,21 +1,31 @@
-"""Pre-training loop (BC): epochs of minibatches over a demonstration set (take-over thesis §4.6).
+"""Pre-training (BC): epochs of minibatches over a demonstration set.
 
-The actor is the PPO actor of ``network`` (TanhNormal), so ``loss_bc`` is the negative
-log-likelihood of the expert's actions (``codriver.losses.bc.BCLoss``) and the result can seed a
-PPO run. One "batch" of the run loop is one epoch; frames count demonstration samples seen, so
-``eval.every_frames`` and ``checkpoint.every_frames`` keep their meaning. The loss's ``strength`` and
-``decay_steps`` act as ML-Agents' BC does (``codriver.training.bc_module.BCModule``): on the learning
-rate, ``strength x algo.lr`` annealed linearly over ``decay_steps`` demonstration samples, not as a
-loss weight (which Adam would all but cancel).
+``PretrainTrainer`` is the ``algo=bc`` loop (take-over thesis §4.6): the actor is the PPO actor of
+``network`` (TanhNormal), so ``loss_bc`` is the negative log-likelihood of the expert's actions
+(``codriver.losses.bc.BCLoss``) and the result can seed a PPO run. One "batch" of the run loop is
+one epoch; frames count demonstration samples seen, so ``eval.every_frames`` and
+``checkpoint.every_frames`` keep their meaning. The loss's ``strength`` and ``decay_steps`` act as
+ML-Agents' BC does (``codriver.training.bc_module.BCModule``): on the learning rate,
+``strength x algo.lr`` annealed linearly over ``decay_steps`` demonstration samples, not as a loss
+weight (which Adam would all but cancel).
+
+``pretrain_actor`` is the supervised pre-initialisation of the TD3 family's deterministic actor
+before reinforcement learning starts (Hug-DRL, Experiment A: "supervised learning pre-initializes
+every single policy network"): the same ``BCLoss``, which is the squared error
+(pi(s) - a_expert)^2 for a deterministic actor.
 """
 
 from __future__ import annotations
 
 from typing import Any, Iterator
 
+import torch
 from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
+from codriver.collectors.factory import replay_buffer
+from codriver.keys import ACTION
+from codriver.losses.bc import BCLoss
 from codriver.training.bc_module import BCModule
 from codriver.training.common import Trainer, derived_seed
 from codriver.training.demonstrations import demonstration_set, normalize_observations
@@ -64,3 +74,36 @@ class PretrainTrainer(Trainer):
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         return self.bc.update(self.frames)
+
+
+def bc_epoch(loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_grad_norm: float | None) -> float:
+    """One pass of ``loss_bc`` steps over the disjoint ``minibatches``; the mean loss of the pass."""
+    total, count = 0.0, 0
+    for minibatch in minibatches:
+        out = loss(minibatch)
+        optimizer.zero_grad(set_to_none=True)
+        out["loss_bc"].backward()
+        if max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(loss.param_groups()["loss_bc"], max_grad_norm)
+        optimizer.step()
+        loss.step()
+        total += out["loss_bc"].detach()
+        count += 1
+    return float(total) / max(count, 1)
+
+
+def pretrain_actor(
+    actor, demos: TensorDictBase, *, epochs: int, batch_size: int, lr: float, max_grad_norm: float | None = None
+) -> list[float]:
+    """Fit ``actor`` to ``demos`` ([N] observation, action; observations already normalised) by
+    ``epochs`` passes of Adam steps on ``BCLoss``; returns the mean loss of each pass."""
+    if epochs < 1:
+        raise ValueError(f"algo.pretrain.epochs must be >= 1, got {epochs}")
+    if demos.numel() < 1:
+        raise ValueError("algo.pretrain: the demonstration set is empty")
+    loss = BCLoss(actor)
+    optimizer = torch.optim.Adam(loss.param_groups()["loss_bc"], lr=lr)
+    device = demos.get(ACTION).device
+    minibatches = replay_buffer(demos.numel(), min(batch_size, demos.numel()), device, without_replacement=True)
+    minibatches.extend(demos)
+    return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]

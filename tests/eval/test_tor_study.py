@@ -67,7 +67,7 @@ def test_study_command_records_participants_and_runs_the_checks(tmp_path, capsys
 
     participants, out = tmp_path / "participants", tmp_path / "results"
     argv = [
-        "study",
+        "tor-study",
         str(participants),
         f"out={out}",
         "participants_count=3",

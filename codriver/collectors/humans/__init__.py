@@ -8,6 +8,12 @@ from codriver.collectors.humans.experts import (
     road_edge_trigger,
     scenario_expert,
 )
+from codriver.collectors.humans.participants import (
+    ParticipantPopulation,
+    ParticipantRanges,
+    TimeToCollisionTrigger,
+    sample_participants,
+)
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.collectors.humans.real import KeyboardHuman, KeyboardWindow, PygameJoystick, Rate, WheelHuman
 from codriver.collectors.humans.recorded import RecordedHuman, split_episodes
@@ -25,15 +31,19 @@ __all__ = [
     "HumanSource",
     "KeyboardHuman",
     "KeyboardWindow",
+    "ParticipantPopulation",
+    "ParticipantRanges",
     "PopulationRanges",
     "PygameJoystick",
     "Rate",
     "RecordedHuman",
     "SimulatedHuman",
     "StateTrigger",
+    "TimeToCollisionTrigger",
     "WheelHuman",
     "road_edge_trigger",
     "scenario_expert",
+    "sample_participants",
     "sample_drivers",
     "split_episodes",
 ]

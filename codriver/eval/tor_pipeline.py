@@ -1,8 +1,8 @@
-"""``codriver-eval study``: the take-over study end to end, after the folds are trained.
+"""``codriver-eval tor-study``: the take-over study end to end, after the folds are trained.
 
-    codriver-eval study tor_study/participants                       # record the 12 participants (once)
+    codriver-eval tor-study tor_study/participants                       # record the 12 participants (once)
     codriver-train -m +experiment=tor_study algo.demonstrations.held_out=P01,P02,...,P12 hydra/launcher=joblib
-    codriver-eval study tor_study/participants runs=multirun/<date>/<time> out=tor_study/results
+    codriver-eval tor-study tor_study/participants runs=multirun/<date>/<time> out=tor_study/results
 
 Without ``runs`` it records the participants (when the directory holds none yet) and runs the two
 calibration checks; with ``runs`` it also replays every fold's model on its held-out participant's
@@ -194,7 +194,7 @@ class StudyArgs:
     """[min, max] road length of the situations; None: the TOR scenario's."""
 
 
-USAGE = """usage: codriver-eval study <participants dir> [runs=<multirun dir>] [out=tor_study/results] [seed=0]
+USAGE = """usage: codriver-eval tor-study <participants dir> [runs=<multirun dir>] [out=tor_study/results] [seed=0]
                            [reaction_factor=2.0]"""
 
 
@@ -202,10 +202,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_command_line(
         argv or [],
         StudyArgs,
-        prog="codriver-eval study",
+        prog="codriver-eval tor-study",
         positional="participants",
         usage=USAGE,
-        example="codriver-eval study tor_study/participants runs=multirun/2026-12-17/03-00-00",
+        example="codriver-eval tor-study tor_study/participants runs=multirun/2026-12-17/03-00-00",
     )
     directory, out = Path(args.participants), Path(args.out)
     drivers = study_participants(args.participants_count, seed=args.seed)
@@ -245,6 +245,6 @@ def main(argv: list[str] | None = None) -> int:
         summary = ", ".join(
             f"{f} {d['not_different_holm']}/{len(result['folds'])}" for f, d in result["decisions"].items()
         )
-        print(f"codriver-eval study: {name}: not different (Holm): {summary}")
-    print(f"codriver-eval study: wrote {out / 'tables.md'} and {out / 'study.json'}")
+        print(f"codriver-eval tor-study: {name}: not different (Holm): {summary}")
+    print(f"codriver-eval tor-study: wrote {out / 'tables.md'} and {out / 'study.json'}")
     return 0
