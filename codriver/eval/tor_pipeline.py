@@ -194,8 +194,24 @@ class StudyArgs:
     """[min, max] road length of the situations; None: the TOR scenario's."""
 
 
-USAGE = """usage: codriver-eval tor-study <participants dir> [runs=<multirun dir>] [out=tor_study/results] [seed=0]
-                           [reaction_factor=2.0]"""
+USAGE = """usage: codriver-eval tor-study <participants dir> [key=value ...]
+
+The take-over study (thesis chapter 5): records the synthetic participants into the directory when it
+holds none yet, runs the null check (the same drivers again) and the power check (reaction_factor x
+their take-over time) and, with runs, replays every leave-one-out fold's model on its held-out
+participant's situations. Writes tables.md (Tables 5.1-5.4 beside the thesis') and study.json.
+
+keys:
+  runs=<multirun dir>      the +experiment=tor_study folds to compare (default: none, the checks only)
+  out=tor_study/results    output directory
+  seed=0                   seeds the participants, their situations and the checks
+  reaction_factor=2.0      the power check's take-over time factor
+  participants_count=12    participants to record
+  situations=[45,75]       [min, max] TOR situations per participant
+  road_length_m=null       [min, max] road length of the situations (default: the TOR scenario's)
+
+example:
+  codriver-eval tor-study tor_study/participants runs=multirun/2026-12-17/03-00-00"""
 
 
 def main(argv: list[str] | None = None) -> int:
