@@ -92,12 +92,14 @@ class OffPolicyTrainer(Trainer):
         self.noise = explore[-1]
         self.warmup = UniformWarmup(explore, self.action_spec)
         self._policy = self.warmup if self.human is None else self.guided(self.warmup)
-        self.buffer = replay_buffer(algo.buffer_size, algo.updates_per_batch * algo.batch_size, self.device)
+        window = getattr(self.human, "window", None)
+        self.realtime = window is not None and hasattr(window, "idle")
+        # a sample is one batch's minibatches, or with a person at the window one update's minibatch
+        sample_rows = algo.batch_size if self.realtime else algo.updates_per_batch * algo.batch_size
+        self.buffer = replay_buffer(algo.buffer_size, sample_rows, self.device)
         self.value_updates = 0
         self._sums: dict[str, torch.Tensor] = {}
         self._counts: dict[str, int] = {}
-        window = getattr(self.human, "window", None)
-        self.realtime = window is not None and hasattr(window, "idle")
         self.pending_updates = 0
         self.update_s = 0.0
         if self.realtime:  # a person drives: the learner runs between frames (learn_until)
@@ -183,11 +185,11 @@ class OffPolicyTrainer(Trainer):
         return self.buffer.sample().reshape(algo.updates_per_batch, algo.batch_size)
 
     def gradient_step(self, sample: TensorDictBase | None = None) -> None:
-        """One critic update on the replay ``sample`` (by default a fresh one of ``batch_size``
-        rows) and, when due, one actor and target update; the losses add to the sums the next
+        """One critic update on the replay ``sample`` (by default a fresh one: ``batch_size`` rows in
+        real time) and, when due, one actor and target update; the losses add to the sums the next
         ``update`` reports."""
         if sample is None:
-            sample = self.buffer.sample(self.cfg.algo.batch_size)
+            sample = self.buffer.sample()
         sums = self._sums
         loss_q, _ = self.loss.value_loss(sample)
         self._step("loss_qvalue", loss_q)
