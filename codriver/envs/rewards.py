@@ -150,7 +150,17 @@ OVERTAKE_WEIGHTS = {
 distance term to the vehicles ahead (``headway``); codriver adds progress toward the finish line,
 0.1 per metre (the released code reaches the line by its +10 alone, on a 55 m section), and the
 lateral offset from the lane centre (lane keeping)."""
-LANE_CHANGE_TERMS = ("jerk_long", "jerk_lat", "time", "lane", "speed", "near_collision", "collision", "finish")
+LANE_CHANGE_TERMS = (
+    "jerk_long",
+    "jerk_lat",
+    "time",
+    "lane",
+    "speed",
+    "near_collision",
+    "collision",
+    "off_road",
+    "finish",
+)
 LANE_CHANGE_WEIGHTS = {
     "jerk_long": -1e-3,
     "jerk_lat": -1e-3,
@@ -159,12 +169,15 @@ LANE_CHANGE_WEIGHTS = {
     "speed": -0.05,
     "near_collision": -0.5,
     "collision": -200.0,
+    "off_road": -200.0,
     "finish": 10.0,
 }
 """Lane-change paper eqs. 6-8: comfort -alpha jx^2 - beta jy^2 (jerk_long, jerk_lat), efficiency
 w_t R_time + w_l R_lane + w_s R_speed (time: the control period in s, lane: |d - d*| in m, speed:
 |v - v_desired| in m/s), safety R_near-collision while the nearest vehicle is closer than 20 m and
--200 on a collision. The paper prints no weight but the -200; these are codriver's. "finish" (reaching
+-200 on a collision, leaving the road included (a collision with its edge: without it, ending the
+episode off the road costs less than the time and speed terms of driving on). The paper prints no
+weight but the -200; these are codriver's. "finish" (reaching
 the road's end) is codriver's, so that driving on pays more than waiting for the time limit."""
 
 

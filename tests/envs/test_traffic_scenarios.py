@@ -120,6 +120,18 @@ def test_steering_off_the_road_ends_the_episode():
     assert td["reward_terms", "off_road"].item() == 1.0
 
 
+def test_leaving_the_road_costs_a_lane_change_as_much_as_a_collision():
+    env = _straight("lane_change")
+    td = env.reset()
+    for _ in range(200):
+        td = env.step(td.set("action", torch.tensor([[-0.3, 0.3, 0.0]])))["next"]
+        if td["done"].item():
+            break
+    assert td["terminated"].item() and td["info", "off_road"].item() and not td["info", "collision"].item()
+    assert td["reward_terms", "off_road"].item() == 1.0
+    assert td["reward"].item() < env.scenario.weights["collision"] + 1.0  # -200 and the step's small terms
+
+
 def test_lane_change_reward_terms_by_hand():
     env = make_env("lane_change", batch_size=4, **SMALL)
     td = env.reset()

@@ -8,7 +8,8 @@ comfort ``jerk_long`` and ``jerk_lat`` (squared longitudinal and lateral jerk of
 (m/s^3)^2); efficiency ``time`` (the control period, s), ``lane`` (|d - d*|, m, to the target
 lane's centre) and ``speed`` (|v - v_desired|, m/s, v along the road); safety ``near_collision``
 (1 while D < ``near_collision_m``, D the nearer bumper gap ahead or behind in the ego lane) and
-``collision`` (1 on the step it happens, weight -200); ``finish`` (1 on reaching the end).
+``collision`` and ``off_road`` (1 on the step it happens, weight -200 each: leaving the road is a
+collision with its edge); ``finish`` (1 on reaching the end).
 """
 
 from __future__ import annotations
@@ -73,5 +74,6 @@ class LaneChangeScenario(MultiLaneScenario):
             "speed": (v_long - cfg.desired_speed_mps).abs(),
             "near_collision": rewards.near_collision(distance, cfg.near_collision_m),
             "collision": events["collision"].float(),
+            "off_road": events["off_road"].float(),
             "finish": events["reached_end"].float(),
         }
