@@ -1,5 +1,6 @@
 # @package _global_
-# TD3 on Hug-DRL's overtaking task (train layout); evaluate on env.layout=test1 ... test5.
+# TD3 on Hug-DRL's overtaking task (train layout); evaluate on the test layouts with
+#   codriver-eval checkpoint=<run dir> env=overtake env.layout=test1   # ... test5
 defaults:
   - override /algo: td3
   - override /env: overtake
