@@ -101,14 +101,15 @@ def test_evaluate_on_a_track_csv_writes_summary_table_plot_and_scenes(trained_ru
     assert "| return |" in (out / "summary.md").read_text()
     printed = capsys.readouterr().out.splitlines()
     header = next(i for i, line in enumerate(printed) if line.split() == ["metric", "mean", "min", "max"])
-    rows = {line.split()[0]: line.split()[1:] for line in printed[header + 1 :] if not line.startswith("wrote")}
+    table = [line for line in printed[header:] if not line.startswith("wrote")]  # "wrote <out>" is as long as tmp_path
+    rows = {line.split()[0]: line.split()[1:] for line in table[1:]}
     returns = summary["per_episode"]["return"]
     assert rows["return"] == [
         format_number(summary["mean"]["return"]),
         format_number(min(returns)),
         format_number(max(returns)),
     ]
-    assert set(rows) == set(summary["mean"]) and max(len(line) for line in printed[header:]) < 80
+    assert set(rows) == set(summary["mean"]) and max(len(line) for line in table) < 80
     assert (out / "episodes.png").stat().st_size > 10_000
     schemas = schema_names(out / "episodes.mcap")
     assert schemas["/eval/vehicles"][0] == "foxglove.SceneUpdate"
