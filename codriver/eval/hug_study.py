@@ -33,7 +33,7 @@ from omegaconf import MISSING, OmegaConf
 from codriver.eval.cli import parse_command_line, usage_error
 from codriver.eval.plots import plot_learning_curves
 from codriver.eval.report import aligned_table, format_number
-from codriver.eval.statistics import bootstrap_ci, hedges_g, holm_adjust, one_way_anova, welch_anova, welch_t_test
+from codriver.eval.statistics import bootstrap_ci, hedges_g, holm_correction, one_way_anova, welch_anova, welch_t_test
 from codriver.eval.summarize import find_runs
 from codriver.eval.test_layouts import SUMMARY_FILE
 from codriver.logger.mcap_logger import MCAPLogger
@@ -178,7 +178,7 @@ def study_report(runs: list[StudyRun], *, asymptote_fraction: float = 0.2, seed:
         report["tests"]["welch_anova"] = welch_anova(*groups).__dict__
         pairs = list(combinations(testable, 2))
         results = [welch_t_test(testable[a], testable[b]) for a, b in pairs]
-        adjusted = holm_adjust([r.p_value for r in results])
+        adjusted = holm_correction([r.p_value for r in results]).p_adjusted
         report["tests"]["pairwise"] = [
             {
                 "a": a,

@@ -391,16 +391,3 @@ def hedges_g(a, b) -> float:
     df = a.size + b.size - 2
     correction = math.exp(math.lgamma(df / 2) - math.lgamma((df - 1) / 2)) / math.sqrt(df / 2)
     return correction * cohens_d(a, b)
-
-
-def holm_adjust(p_values) -> np.ndarray:
-    """Holm (1979) step-down adjusted p-values, in the order given: with p_(1) <= ... <= p_(m),
-    adjusted p_(i) = max_{j <= i} min(1, (m - j + 1) p_(j)); reject where adjusted p <= alpha."""
-    p = _sample("p_values", p_values, min_size=1)
-    if ((p < 0) | (p > 1)).any():
-        raise ValueError(f"holm_adjust: p-values must lie in [0, 1], got {p.tolist()}")
-    order = np.argsort(p, kind="stable")
-    scaled = np.minimum(1.0, (p.size - np.arange(p.size)) * p[order])
-    adjusted = np.empty_like(p)
-    adjusted[order] = np.maximum.accumulate(scaled)
-    return adjusted

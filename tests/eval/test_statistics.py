@@ -190,7 +190,8 @@ def test_hedges_g_closed_form():
 
 
 def test_holm_adjusted_p_values_by_hand():
-    from codriver.eval.statistics import holm_adjust
+    def holm_adjust(p_values):
+        return holm_correction(p_values).p_adjusted
 
     # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04 -> running max 0.02, 0.03, 0.06, 0.06
     assert holm_adjust([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
