@@ -3,12 +3,19 @@
     codriver-drive env=overtake                           # you drive (keyboard: arrows / WASD, space toggles)
     codriver-drive env=overtake policy=expert            # the scenario's expert drives; take over at will
     codriver-drive env=overtake policy=outputs/<run>      # a trained policy (run dir, .pt file or pretrained)
+    codriver-drive env=overtake policy=guided            # the gesture-guided MPC drives; you point (mouse)
     codriver-drive env=race human=wheel                   # a steering wheel with pedals (or human=gamepad)
 
 Whoever drives, holding a driving key (or moving the wheel, pressing a pedal) hands control to the
 person (Hug-DRL eq. 2); the heads-up line says who drives. Every step of the person's slot is
 written as it happens to ``record`` (a demonstration stream, see
 ``codriver.collectors.demonstration_stream``). Escape or closing the window ends the session.
+
+With ``policy=guided`` the gesture-guidance paper's controller drives and you give it hints: with the
+mouse (``guidance=mouse``: click a vehicle to avoid it, click the road to go there, drag a path to
+follow) or your hand before a webcam (``guidance=hands``, the ``gesture`` extra). Each hint is shown
+on the road while the controller holds it and written as it happens to ``hints.jsonl`` in the
+session's stream directory.
 """
 
 from __future__ import annotations
@@ -36,7 +43,9 @@ class DriveArgs:
     scenario's scripted expert: the autopilot on race and tor, ``LaneExpert`` in traffic) or a
     checkpoint as ``codriver-eval`` takes it (``which`` best or last), ``human`` the input,
     ``episodes`` / ``max_steps`` when to stop (0: when the window closes), ``record`` the directory
-    of the demonstration streams (null: none)."""
+    of the demonstration streams (null: none). ``policy=guided`` is the gesture-guided MPC
+    (``GuidedController``, traffic scenarios), guided by ``guidance``: ``mouse`` or ``hands`` (a
+    webcam ``camera`` through MediaPipe's hand landmarker, ``hand_model`` its ``.task`` file)."""
 
     env: str = "overtake"
     policy: Optional[str] = None
@@ -51,6 +60,12 @@ class DriveArgs:
     view_m: float = 120.0
     record: Optional[str] = "demonstrations"
     driver: str = "person"
+    guidance: str = "mouse"
+    hand_model: Optional[str] = None
+    camera: int = 0
+
+
+GUIDANCE = ("mouse", "hands")
 
 
 def session_env_and_policy(args: DriveArgs):
@@ -58,7 +73,7 @@ def session_env_and_policy(args: DriveArgs):
     from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
     from codriver.envs import make_env
 
-    if args.policy not in (None, "expert"):
+    if args.policy not in (None, "expert", "guided"):
         from codriver.eval.evaluate import build_policy, evaluation_env, load_run
 
         run_cfg, state = load_run(args.policy, args.which)
@@ -82,7 +97,29 @@ def session_env_and_policy(args: DriveArgs):
     env = make_env(args.env, batch_size=1, seed=args.seed, preset=args.preset, **fields)
     if args.policy == "expert":
         return env, ExpertPolicy(scenario_expert(env)), "expert", None
+    if args.policy == "guided":
+        from codriver.envs.scenarios.multi_lane import MultiLaneScenario
+        from codriver.guidance.mpc import GuidedController
+
+        if not isinstance(env.scenario, MultiLaneScenario):
+            raise ValueError(f"policy=guided drives the traffic scenarios (overtake, lane_change), not env={args.env}")
+        return env, GuidedController(env, seed=args.seed), "guided", None
     return env, NeutralPolicy(env.action_spec_unbatched), "nobody", None
+
+
+def attach_guidance(args: DriveArgs, human, controller):
+    """The pointing interface of ``args.guidance`` on ``human``'s window, giving hints to ``controller``
+    and writing them to ``hints.jsonl`` in ``human``'s stream directory (when it records)."""
+    from codriver.guidance.hint_log import HINT_FILE, HintLog
+
+    log = HintLog(None if human.record is None else human.record.path / HINT_FILE)
+    if args.guidance == "mouse":
+        from codriver.window.pointing import PointingInterface
+
+        return PointingInterface(human.window, controller, log=log)
+    from codriver.window.webcam import WebcamGuidance
+
+    return WebcamGuidance(human.window, controller, args.hand_model, camera=args.camera, log=log)
 
 
 def drive(env, policy, human, *, episodes: int = 0, max_steps: int = 0) -> dict:
@@ -112,6 +149,8 @@ def main(argv=None) -> int:
     args = parse_command_line(
         argv, DriveArgs, prog=PROG, positional="env", usage=__doc__ + "\n" + DriveArgs.__doc__, example=EXAMPLE
     )
+    if args.guidance not in GUIDANCE:
+        raise ValueError(f"guidance={args.guidance!r}: choose one of {GUIDANCE}")
     torch.set_num_threads(1)
     env, policy, driver_name, obs_norm = session_env_and_policy(args)
     human = live_human(
@@ -124,11 +163,14 @@ def main(argv=None) -> int:
         title=f"{PROG}: {args.env}, {driver_name} drives, {args.human}",
     )
     human.attach_run(obs_norm=obs_norm)
+    pointing = attach_guidance(args, human, policy) if args.policy == "guided" else None
     try:
         result = drive(env, policy, human, episodes=args.episodes, max_steps=args.max_steps)
     finally:
         human.window.close()
     where = f"; recorded {human.record.rows} steps in {human.record.path}" if human.record is not None else ""
+    if pointing is not None:
+        where += f"; {len(pointing.given)} hints"
     print(
         f"{PROG}: {result['steps']} steps, {result['episodes']} episodes, you drove {result['human_steps']} "
         f"steps ({result['interventions']} interventions), {human.window.rate.overruns} late ticks{where}"

@@ -67,6 +67,21 @@ def sketch_trajectory(control_xy: torch.Tensor, n_samples: int = 32, degree: int
     return basis @ control_xy
 
 
+def resample_path(path_xy: torch.Tensor, n_points: int = SKETCH_POINTS) -> torch.Tensor:
+    """[n_points, 2] points evenly spaced by arc length along the polyline ``path_xy`` [N, 2] (a mouse drag,
+    a hand sweep), its first and last point included: the control points of a sketch."""
+    if path_xy.dim() != 2 or path_xy.shape[-1] != 2 or path_xy.shape[0] < 2:
+        raise ValueError(f"a path is [N >= 2, 2] points, got shape {tuple(path_xy.shape)}")
+    arc = torch.cat([path_xy.new_zeros(1), torch.linalg.vector_norm(path_xy.diff(dim=0), dim=-1).cumsum(0)])
+    if float(arc[-1]) <= 0.0:
+        raise ValueError("a path of zero length has no direction to sketch")
+    at = torch.linspace(0.0, float(arc[-1]), n_points, dtype=path_xy.dtype, device=path_xy.device)
+    segment = (torch.searchsorted(arc, at, right=True) - 1).clamp(0, path_xy.shape[0] - 2)
+    length = (arc[segment + 1] - arc[segment]).clamp(min=1e-12)
+    t = ((at - arc[segment]) / length).clamp(0.0, 1.0)[:, None]
+    return path_xy[segment] * (1.0 - t) + path_xy[segment + 1] * t
+
+
 @dataclass(frozen=True)
 class AvoidObstacle:
     """Shared perception (fist): a world point (m) the car must keep away from."""

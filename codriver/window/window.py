@@ -52,10 +52,11 @@ class DriveWindow:
 
     Hooks: ``on_key(name, pressed)`` consumes the keys; ``axes`` holds the last value of each
     joystick axis; ``driver() -> (label, in_control)`` supplies the heads-up's first field;
-    ``idle(deadline_s)`` gets the rest of each tick; ``on_point(x_m, y_m, button)`` receives mouse
-    clicks as world points (for pointing interfaces: an obstacle, a destination); ``status`` is
-    appended to the heads-up line. ``closed`` turns True when the window is closed or Escape is
-    pressed.
+    ``idle(deadline_s)`` gets the rest of each tick; ``on_mouse(kind, pos_px, button)`` receives
+    the mouse's ``"down"``, ``"move"`` and ``"up"`` events at window pixels (``scene_point`` maps one
+    to the world: a pointing interface); ``overlays`` are drawn over the scene, each called with the
+    screen surface; ``status`` is appended to the heads-up line. ``closed`` turns True when the
+    window is closed or Escape is pressed.
     """
 
     def __init__(
@@ -87,7 +88,9 @@ class DriveWindow:
         self.on_key: Callable[[str, bool], None] | None = None
         self.driver: Callable[[], tuple[str, bool]] = lambda: ("agent", False)
         self.idle: Callable[[float], None] | None = None
-        self.on_point: Callable[[float, float, int], None] | None = None
+        self.on_mouse: Callable[[str, tuple[int, int], int], None] | None = None
+        self.overlays: list[Callable[[object], None]] = []
+        self._mouse_kinds = {pg.MOUSEBUTTONDOWN: "down", pg.MOUSEMOTION: "move", pg.MOUSEBUTTONUP: "up"}
         self.ticks: list[TickTimes] = []
         self.max_ticks_kept = max_ticks_kept
         self.steps = 0
@@ -119,6 +122,8 @@ class DriveWindow:
         pg = self.pygame
         self.screen.fill(GRASS)
         self.scene.draw(self.screen, self.slot, (0, HUD_PX))
+        for overlay in self.overlays:
+            overlay(self.screen)
         label, in_control = self.driver()
         if in_control and not self._was_in_control:
             self.interventions += 1
@@ -139,8 +144,8 @@ class DriveWindow:
         return f"{line} | {self.status}" if self.status else line
 
     def poll(self) -> int:
-        """Hand the queued key and joystick events to ``on_key`` / ``axes``, clicks to ``on_point``;
-        notice closing. Returns how many key and axis events were read."""
+        """Hand the queued key and joystick events to ``on_key`` / ``axes``, mouse events to
+        ``on_mouse``; notice closing. Returns how many key and axis events were read."""
         pg = self.pygame
         inputs = 0
         for event in pg.event.get():
@@ -153,20 +158,28 @@ class DriveWindow:
             elif event.type == pg.JOYAXISMOTION:
                 self.axes[event.axis] = float(event.value)
                 inputs += 1
-            elif event.type == pg.MOUSEBUTTONDOWN and self.on_point is not None:
-                self.on_point(*self.scene_point(event.pos), event.button)
+            elif event.type in self._mouse_kinds and self.on_mouse is not None:
+                self.on_mouse(self._mouse_kinds[event.type], tuple(event.pos), getattr(event, "button", 0))
             elif event.type == pg.JOYDEVICEADDED:
                 joystick = pg.joystick.Joystick(event.device_index)
                 self.joysticks[joystick.get_instance_id()] = joystick
 
         return inputs
 
+    def view_center_m(self) -> tuple[float, float]:
+        """The world point at the scene's centre: the car of the window's slot."""
+        car = self.env.drive_state.vehicle
+        return float(car.x_m[self.slot]), float(car.y_m[self.slot])
+
     def scene_point(self, pos_px: tuple[int, int]) -> tuple[float, float]:
         """The world point (x_m, y_m) under window pixel ``pos_px`` (the scene is below the heads-up line)."""
-        car = self.env.drive_state.vehicle
-        center = (float(car.x_m[self.slot]), float(car.y_m[self.slot]))
-        x_m, y_m = self.scene.to_world(np.array([pos_px[0], pos_px[1] - HUD_PX], dtype=np.float64), center)
+        col_row = np.array([pos_px[0], pos_px[1] - HUD_PX], dtype=np.float64)
+        x_m, y_m = self.scene.to_world(col_row, self.view_center_m())
         return float(x_m), float(y_m)
+
+    def window_px(self, xy_m: np.ndarray) -> np.ndarray:
+        """[..., 2] window pixels (col, row) of world points [..., 2] (the inverse of ``scene_point``)."""
+        return self.scene.to_screen(np.asarray(xy_m, dtype=np.float64), self.view_center_m()) + (0.0, HUD_PX)
 
     def read_axes(self, count: int) -> list[float]:
         """The last value of axes 0..count-1 (0 for an axis that has not moved yet)."""

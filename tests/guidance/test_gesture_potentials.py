@@ -68,3 +68,13 @@ def test_potentials_hand_values():
     track = torch.stack([torch.linspace(0, 2, 11), torch.zeros(11)], -1)[None]
     u = trajectory_potential(pts, track, on, cfg)
     torch.testing.assert_close(u, torch.tensor([[0.0, 0.0, 1 - math.exp(-200.0)]]))
+
+
+def test_resample_path_spaces_points_evenly_by_arc_length():
+    path = torch.tensor([[0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [10.0, 10.0]])  # 20 m, a repeated corner
+    points = gestures.resample_path(path)  # every 4 m: 0, 4, 8 along x, then 12, 16, 20 up the side
+    torch.testing.assert_close(points, torch.tensor([[0, 0], [4, 0], [8, 0], [10, 2], [10, 6], [10, 10.0]]))
+    with pytest.raises(ValueError, match="zero length"):
+        gestures.resample_path(torch.ones(3, 2))
+    with pytest.raises(ValueError, match="N >= 2"):
+        gestures.resample_path(torch.ones(1, 2))
