@@ -167,6 +167,8 @@ def main(argv=None) -> int:
     try:
         result = drive(env, policy, human, episodes=args.episodes, max_steps=args.max_steps)
     finally:
+        if pointing is not None:
+            pointing.close()
         human.window.close()
     where = f"; recorded {human.record.rows} steps in {human.record.path}" if human.record is not None else ""
     if pointing is not None:

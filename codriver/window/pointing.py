@@ -112,11 +112,11 @@ class PointingInterface:
             return None
         return gestures.Destination(x_m, y_m, slot=slot)
 
-    def give(self, hint) -> None:
-        """Hand ``hint`` to the controller, write it down and show it."""
+    def give(self, hint, source: str = "mouse") -> None:
+        """Hand ``hint`` (from ``source``) to the controller, write it down and show it."""
         self.controller.give(hint)
         if self.log is not None:
-            self.log.write(hint, self.window.steps, "mouse")
+            self.log.write(hint, self.window.steps, source)
         self.given.append(hint)
         if isinstance(hint, gestures.Trajectory):
             control = torch.tensor(hint.points_xy, dtype=torch.float32)
@@ -126,6 +126,11 @@ class PointingInterface:
             self.shown[type(hint)] = np.array([hint.x_m, hint.y_m])
             where = f"({hint.x_m:.1f}, {hint.y_m:.1f})"
         self.window.status = f"{type(hint).__name__} {where}"
+
+    def close(self) -> None:
+        """Let go of the window's mouse and overlay."""
+        self.window.on_mouse = None
+        self.window.overlays.remove(self.draw)
 
     # -- display --------------------------------------------------------------------------------
     def held(self, kind) -> bool:
