@@ -12,7 +12,12 @@ Stage cost (eq. 8), summed over k = 1..H_p:
   + q_risk R                                                     Qr R: Rc of the predicted traffic + Rb
   + q_intention (U_Neg + U_Traj)                                 Qalpha2 (U_Neg + U_Traj), the gestures
   + q_speed (v - v_goal)^2 + q_heading psi^2                      ||v - v_goal||_Qv, ||phi - phi_road||_Qphi
-plus q_jerk (da/dt)^2 + q_steer_rate (d delta/dt)^2, a comfort term that eq. 8 leaves to the weights' tuning.
+plus q_jerk (da/dt)^2 + q_steer_rate (d delta/dt)^2, a comfort term that eq. 8 leaves to the weights' tuning,
+and q_collision for every step from the first at which the car's box (grown by ``collision_margin_m``) overlaps
+a predicted object's box to the horizon's end: the crash the env ends the episode with. Eq. 8's risk alone
+prices a collision at a few steps of the object's Gaussian, less than a lane change's tracking error, and
+cheaper the faster the car drives through it, so without this term MPPI would drive through a stopped car
+that no hint steers it around.
 """
 
 from __future__ import annotations
@@ -72,6 +77,9 @@ class MpcConfig:
     q_heading: float = 5.0
     q_jerk: float = 0.01
     q_steer_rate: float = 2.0
+    q_collision: float = 1000.0
+    collision_margin_m: tuple = (0.5, 0.2)
+    """(longitudinal, lateral) m added to the half-sums of the car's and an object's length and width."""
     speed_step_mps: float = 3.0
     """A SpeedUp / SlowDown gesture moves v_goal by this."""
     accel_per_throttle_mps2: float = 3.0
@@ -120,8 +128,9 @@ def rollout(s0, d0, psi0, v0, inputs, curvature_fn, wheelbase_m: float, cfg: Mpc
 def plan_cost(states, inputs, last_input, context: dict, cfg: MpcConfig) -> torch.Tensor:
     """Eq. 8's cost [B, M] of rollouts ``states`` (s, d, psi, v) [B, M, H] under ``inputs`` [B, M, H, 2]
     (module docstring). ``last_input`` [B, 2] is the control applied last step; ``context`` holds
-    ``lateral_ref_m``, ``speed_goal_mps``, ``half_width_m`` [B], the predicted ``objects`` (s, d, heading
-    [B, K, H]; length, width, speed, active [B, K]) and the ``hints`` (``HintState``)."""
+    ``lateral_ref_m``, ``speed_goal_mps``, ``half_width_m`` [B], the car's ``ego_length_m`` and
+    ``ego_width_m``, the predicted ``objects`` (s, d, heading [B, K, H]; length, width, speed, active [B, K])
+    and the ``hints`` (``HintState``)."""
     s, d, psi, v = states
     b, m, h = s.shape
     a, delta = inputs[..., 0], inputs[..., 1]
@@ -158,6 +167,15 @@ def plan_cost(states, inputs, last_input, context: dict, cfg: MpcConfig) -> torc
     rc = rc.view(b, h, m).permute(0, 2, 1)
     rb = boundary_risk(d, context["half_width_m"][:, None, None], cfg.risk)
     cost = cost + cfg.q_risk * (rc + rb)
+    margin_s, margin_d = cfg.collision_margin_m
+    reach_s = 0.5 * (context["ego_length_m"] + per_time_const(obj["length"])) + margin_s  # [B * H, K]
+    reach_d = 0.5 * (context["ego_width_m"] + per_time_const(obj["width"])) + margin_d
+    overlap = ((pts_s[:, :, None] - per_time(obj["s"])[:, None, :]).abs() < reach_s[:, None, :]) & (
+        (pts_d[:, :, None] - per_time(obj["d"])[:, None, :]).abs() < reach_d[:, None, :]
+    )
+    hit = (overlap & per_time_const(obj["active"])[:, None, :]).any(-1).view(b, h, m).permute(0, 2, 1)
+    crashed = hit.to(torch.int8).cummax(-1).values  # [B, M, H]: 1 from the first contact on
+    cost = cost + cfg.q_collision * crashed
 
     hints: HintState = context["hints"]
     points = torch.stack([s, d], -1).reshape(b, m * h, 2)
@@ -345,6 +363,8 @@ class GuidedController(TensorDictModuleBase):
             "lateral_ref_m": lateral_ref,
             "speed_goal_mps": self.hints.speed_goal_mps,
             "half_width_m": torch.full_like(drive.s_m, sc.half_width_m),
+            "ego_length_m": float(sc.cfg.ego_length_m),
+            "ego_width_m": float(sc.cfg.ego_width_m),
             "objects": {
                 "s": s,
                 "d": d,

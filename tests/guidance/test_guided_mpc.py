@@ -25,6 +25,8 @@ def _context(n_objects=1, active=False, obj_s=0.0, obj_d=0.0):
         "lateral_ref_m": torch.tensor([-1.75]),
         "speed_goal_mps": torch.tensor([10.0]),
         "half_width_m": torch.tensor([3.5]),
+        "ego_length_m": 4.0,
+        "ego_width_m": 2.0,
         "objects": {
             "s": full + obj_s,
             "d": full + obj_d,
@@ -54,7 +56,28 @@ def test_plan_cost_on_a_hand_made_case():
     on_object = plan_cost((s, d, psi, v), inputs, torch.zeros(1, 2), _context(active=True, obj_s=2.0, obj_d=-1.75), CFG)
     sx = 2.0 + CFG.risk.longitudinal_margin_m
     rc = CFG.risk.object_peak * sum(math.exp(-0.5 * (ds / sx) ** 2) for ds in (-1.0, 0.0, 1.0))
-    torch.testing.assert_close(on_object - cost, torch.full((1, 2), CFG.q_risk * rc))
+    crash = h * CFG.q_collision  # |ds| <= 1 < (4 + 4) / 2 + 0.5 at every step: the box overlaps throughout
+    torch.testing.assert_close(on_object - cost, torch.full((1, 2), CFG.q_risk * rc + crash))
+
+
+def test_collision_cost_holds_from_the_first_contact_to_the_horizon():
+    """An object predicted at s = 10, 2, 10 touches the rollout (s = 1, 2, 3) only at step 2: the crash
+    costs q_collision at steps 2 and 3 (the episode would have ended), nothing at step 1."""
+    s = torch.tensor([[[1.0, 2.0, 3.0]]])
+    d, psi, v = torch.full((1, 1, 3), -1.75), torch.zeros(1, 1, 3), torch.full((1, 1, 3), 10.0)
+    context = _context(active=True, obj_d=-1.75)
+    context["objects"]["s"] = torch.tensor([[[10.0, 2.0, 10.0]]])
+    states, inputs = (s, d, psi, v), torch.zeros(1, 1, 3, 2)
+    free = MpcConfig(horizon=3, samples=1, q_collision=0.0)
+    crash = plan_cost(states, inputs, torch.zeros(1, 2), context, CFG) - plan_cost(
+        states, inputs, torch.zeros(1, 2), context, free
+    )
+    torch.testing.assert_close(crash, torch.tensor([[2 * CFG.q_collision]]))
+    context["objects"]["d"] = torch.full((1, 1, 3), -1.75 + 2.0 + 0.2 + 0.01)  # beside it, just beyond the margin
+    crash = plan_cost(states, inputs, torch.zeros(1, 2), context, CFG) - plan_cost(
+        states, inputs, torch.zeros(1, 2), context, free
+    )
+    torch.testing.assert_close(crash, torch.zeros(1, 1))
 
 
 def test_frenet_model_straight_and_speed_bounds():
