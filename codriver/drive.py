@@ -109,10 +109,11 @@ def session_env_and_policy(args: DriveArgs):
 
 def attach_guidance(args: DriveArgs, human, controller):
     """The pointing interface of ``args.guidance`` on ``human``'s window, giving hints to ``controller``
-    and writing them to ``hints.jsonl`` in ``human``'s stream directory (when it records)."""
+    and writing them to ``hints.jsonl`` in ``human``'s stream directory (when it records) and to the run's
+    MCAP (``/human/hint``, when ``human.attach_run`` gave it a logger)."""
     from codriver.guidance.hint_log import HINT_FILE, HintLog
 
-    log = HintLog(None if human.record is None else human.record.path / HINT_FILE)
+    log = HintLog(None if human.record is None else human.record.path / HINT_FILE, experiment=human.experiment)
     if args.guidance == "mouse":
         from codriver.window.pointing import PointingInterface
 

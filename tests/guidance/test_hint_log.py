@@ -26,3 +26,26 @@ def test_hints_round_trip_through_the_file(tmp_path):
         load_hints(log.path)
     with pytest.raises(TypeError, match="not a gestures hint"):
         log.write("left", 0, "mouse")
+
+
+def test_hints_reach_the_runs_mcap(tmp_path):
+    from mcap.records import Channel, Message
+
+    from codriver.guidance.hint_log import HINT_TOPIC
+    from codriver.logger.mcap_logger import MCAPLogger
+    from codriver.logger.records import RecordStream
+
+    logger = MCAPLogger("run", str(tmp_path))
+    log = HintLog(experiment=logger.experiment)
+    log.write(gestures.Destination(70.5, 1.75, slot=0), 4, "mouse")
+    log.write(gestures.SpeedUp(), 5, "hands")
+    logger.experiment.finish()
+    topics, messages = {}, []
+    for record in RecordStream(tmp_path / "run.mcap"):
+        if isinstance(record, Channel):
+            topics[record.id] = record.topic
+        elif isinstance(record, Message) and topics.get(record.channel_id) == HINT_TOPIC:
+            messages.append(json.loads(record.data))
+    expected = [(4, "mouse", "Destination"), (5, "hands", "SpeedUp")]
+    assert [(m["step"], m["source"], m["kind"]) for m in messages] == expected
+    assert messages[0]["hint"] == {"x_m": 70.5, "y_m": 1.75, "slot": 0}
