@@ -26,6 +26,14 @@ DRAG_COLOR = (255, 255, 255)
 OBSTACLE_COLOR = (230, 40, 40)
 DESTINATION_COLOR = (40, 220, 90)
 TRAJECTORY_COLOR = (60, 200, 255)
+DESTINATION_MARK_M = 1.0
+"""Radius of the ring drawn on a destination (an obstacle's ring is its potential's width)."""
+HELD_FLAGS = {
+    gestures.AvoidObstacle: "obstacle_on",
+    gestures.Destination: "destination_on",
+    gestures.Trajectory: "trajectory_on",
+}
+"""The ``HintState`` flag that says the controller still holds a hint of each pointed kind."""
 
 
 @dataclass(frozen=True)
@@ -122,10 +130,12 @@ class PointingInterface:
             control = torch.tensor(hint.points_xy, dtype=torch.float32)
             self.shown[gestures.Trajectory] = gestures.sketch_trajectory(control[None])[0].numpy()
             where = f"({hint.points_xy[-1][0]:.1f}, {hint.points_xy[-1][1]:.1f})"
-        else:
+        elif isinstance(hint, (gestures.AvoidObstacle, gestures.Destination)):
             self.shown[type(hint)] = np.array([hint.x_m, hint.y_m])
             where = f"({hint.x_m:.1f}, {hint.y_m:.1f})"
-        self.window.status = f"{type(hint).__name__} {where}"
+        else:
+            where = ""
+        self.window.status = f"{type(hint).__name__} {where}".strip()
 
     def close(self) -> None:
         """Let go of the window's mouse and overlay."""
@@ -135,12 +145,7 @@ class PointingInterface:
     # -- display --------------------------------------------------------------------------------
     def held(self, kind) -> bool:
         """Whether the controller still holds the window slot's hint of ``kind``."""
-        flags = {
-            gestures.AvoidObstacle: "obstacle_on",
-            gestures.Destination: "destination_on",
-            gestures.Trajectory: "trajectory_on",
-        }
-        return bool(getattr(self.controller.hints, flags[kind])[self.slot] > 0)
+        return bool(getattr(self.controller.hints, HELD_FLAGS[kind])[self.slot] > 0)
 
     def draw(self, surface) -> None:
         """The held hints and the drag in progress over the scene (a ``DriveWindow`` overlay)."""
@@ -156,7 +161,7 @@ class PointingInterface:
                 pg.draw.lines(surface, TRAJECTORY_COLOR, False, window.window_px(geometry).tolist(), 3)
                 continue
             color = OBSTACLE_COLOR if kind is gestures.AvoidObstacle else DESTINATION_COLOR
-            radius_m = sigma.obstacle_sigma_m if kind is gestures.AvoidObstacle else 1.0
+            radius_m = sigma.obstacle_sigma_m if kind is gestures.AvoidObstacle else DESTINATION_MARK_M
             center = window.window_px(geometry).tolist()
             pg.draw.circle(surface, color, center, max(4, round(radius_m * ppm)), 2)
             pg.draw.circle(surface, color, center, 2)
