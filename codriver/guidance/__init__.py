@@ -11,5 +11,7 @@ them.
 - ``prediction``: constant velocity, and the GRU maneuver classifier over eq. 3's features;
 - ``hints``: the standing hints per env slot; ``mpc``: eq. 8 by MPPI, ``GuidedController``;
 - ``simulated``: scripted gestures with timing noise and pointing error;
+- ``hands``: MediaPipe Hands landmarks to hints (fist, index point, open-hand sweep);
+- ``hint_log``: every hint written down as it happens (``hints.jsonl``, ``/human/hint``);
 - ``study``: guided vs manual driving beside the paper's Table I, and the controller's speed.
 """
