@@ -103,8 +103,9 @@ def ground_point(uv: torch.Tensor, ego_x_m, ego_y_m, ego_yaw_rad, cfg: HandConfi
 
 
 class HandGestures:
-    """Frame by frame, ``update(landmarks, ego pose)`` returns the hint the hand gives (module
-    docstring) or None; hints are for env slot ``slot`` (None: every slot)."""
+    """Frame by frame, ``update(landmarks, ego pose)`` returns the hints the hand gives (module
+    docstring): none, one, or a sweep that ended and the pose that ended it; hints are for env slot
+    ``slot`` (None: every slot)."""
 
     def __init__(self, cfg: HandConfig = HandConfig(), slot: int | None = None) -> None:
         if cfg.hold_frames < 1:
@@ -114,12 +115,12 @@ class HandGestures:
         self.points: list[torch.Tensor] = []
         self.fired = False
 
-    def update(self, landmarks: torch.Tensor | None, ego_x_m, ego_y_m, ego_yaw_rad):
+    def update(self, landmarks: torch.Tensor | None, ego_x_m, ego_y_m, ego_yaw_rad) -> list:
         """One frame: the hand's [21, 3] landmarks (None: no hand) and the car's pose when it was taken."""
         pose = NO_HAND if landmarks is None else int(hand_pose(landmarks))
-        hint = None
+        hints = []
         if pose != self.pose:
-            hint = self._sweep()
+            hints += self._sweep()
             self.pose, self.points, self.fired = pose, [], False
         if pose in (FIST, POINT, OPEN):
             uv = pose_point_uv(landmarks, torch.tensor(pose))
@@ -128,14 +129,14 @@ class HandGestures:
             self.fired = True
             x_m, y_m = torch.stack(self.points[-self.cfg.hold_frames :]).mean(0).tolist()
             kind = gestures.AvoidObstacle if pose == FIST else gestures.Destination
-            hint = kind(x_m, y_m, slot=self.slot)
-        return hint
+            hints.append(kind(x_m, y_m, slot=self.slot))
+        return hints
 
-    def _sweep(self):
-        """The Trajectory of the open hand's sweep that just ended, or None if it was too short."""
+    def _sweep(self) -> list:
+        """[the Trajectory of the open hand's sweep that just ended], or [] if there was none or it was too short."""
         if self.pose != OPEN or len(self.points) < max(self.cfg.hold_frames, 2):
-            return None
+            return []
         path = torch.stack(self.points)
         if float(torch.linalg.vector_norm(path.diff(dim=0), dim=-1).sum()) < self.cfg.sweep_min_m:
-            return None
-        return gestures.Trajectory(tuple(map(tuple, gestures.resample_path(path).tolist())), slot=self.slot)
+            return []
+        return [gestures.Trajectory(tuple(map(tuple, gestures.resample_path(path).tolist())), slot=self.slot)]

@@ -77,8 +77,8 @@ class WebcamGuidance:
         self.frames += 1
         result = self.landmarker.detect_for_video(image, round(self.frames * 1000 * self.window.rate.period_s))
         car = self.env.drive_state.vehicle
-        hint = self.gestures.update(first_hand(result), car.x_m[self.slot], car.y_m[self.slot], car.yaw_rad[self.slot])
-        if hint is not None:
+        pose = car.x_m[self.slot], car.y_m[self.slot], car.yaw_rad[self.slot]
+        for hint in self.gestures.update(first_hand(result), *pose):
             self.pointing.give(hint, "hands")
 
     def close(self) -> None:

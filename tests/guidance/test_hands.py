@@ -45,8 +45,7 @@ def test_poses_of_the_recorded_frames():
 
 def test_the_sequence_gives_the_hand_computed_hints():
     tracker = hands.HandGestures(slot=0)
-    given = [(i, tracker.update(f, *EGO)) for i, f in enumerate(_frames())]
-    given = [(i, hint) for i, hint in given if hint is not None]
+    given = [(i, hint) for i, f in enumerate(_frames()) for hint in tracker.update(f, *EGO)]
     assert [i for i, _ in given] == [6, 15, 27]  # the 5th frame of the fist, of the point; the sweep once it ends
     (_, avoid), (_, goal), (_, sketch) = given
     assert isinstance(avoid, gestures.AvoidObstacle) and isinstance(goal, gestures.Destination)
@@ -61,6 +60,15 @@ def test_the_sequence_gives_the_hand_computed_hints():
 def test_a_short_sweep_or_a_brief_pose_gives_nothing():
     frames = _frames()
     tracker = hands.HandGestures(hands.HandConfig(hold_frames=7), slot=None)
-    assert all(tracker.update(f, *EGO) is None for f in frames[:17])  # six fist and six point frames: under 7
+    assert not any(tracker.update(f, *EGO) for f in frames[:17])  # six fist and six point frames: under 7
     still = hands.HandGestures()
-    assert all(still.update(f, *EGO) is None for f in frames[28:] + [None])  # an open hand that did not move
+    assert not any(still.update(f, *EGO) for f in frames[28:] + [None])  # an open hand that did not move
+
+
+def test_a_pose_that_ends_a_sweep_gives_both_hints():
+    frames = _frames()
+    tracker = hands.HandGestures(hands.HandConfig(hold_frames=1))
+    for f in frames[17:27]:
+        tracker.update(f, *EGO)
+    ended = tracker.update(frames[2], *EGO)  # a fist right after the sweep, counted at once
+    assert [type(h) for h in ended] == [gestures.Trajectory, gestures.AvoidObstacle]
