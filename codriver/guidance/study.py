@@ -4,8 +4,11 @@ gesture-guidance paper's Table I measures vehicle performance: jerk, lateral acc
 risk field Rc + Rb at the car's true position among the true traffic, without the driver's intention),
 per episode, with paired tests (scipy.stats); and the controller's speed.
 
-    python -m codriver.guidance.study compare --episodes 8 --layouts test1 test3
+    python -m codriver.guidance.study compare --episodes 8 --layouts test1 test3 --figures gesture_study
     python -m codriver.guidance.study speed --batch 1 64 1024
+
+``--figures DIR`` writes the per-episode comparison and the first situation's vehicle traces in both
+modes (``codriver.guidance.study_plots``) and the numbers as ``comparison.json``.
 
 Jerk is |d a / dt| and lateral acceleration |a . n| of the car's world-frame acceleration a (from its
 velocity each control step; n the body's left normal), averaged over the episode's steps; the paper's
@@ -32,6 +35,9 @@ from codriver.guidance.simulated import SimulatedGesturer
 PAPER_TABLE_I = {"jerk": (15.8949, 19.9156), "lateral_acceleration": (0.1441, 0.2441), "risk": (5.5152, 5.4034)}
 """The paper's vehicle-performance results (guided / high-level mode, manual mode)."""
 METRICS = tuple(PAPER_TABLE_I)
+TRACE_FIELDS = ("time_s", "s_m", "d_m", "speed_mps", "lateral_acceleration", "jerk", "risk")
+"""Per control step of one situation (``run_mode``'s ``trace``): time, Frenet position (m), speed (m/s),
+|lateral acceleration| (m/s^2), |jerk| (m/s^3) and the risk at the car."""
 
 
 @dataclass(frozen=True)
@@ -80,8 +86,9 @@ class ManualDriver:
 def run_mode(
     mode: str, layout: str, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, gru=None, **env_kw
 ) -> dict:
-    """Per-episode means [episodes] of ``METRICS`` and the outcome codes of one batch of first episodes;
-    ``gru`` (a ``ManeuverGRU``) forecasts the traffic for the controller, constant velocity without it."""
+    """Per-episode means [episodes] of ``METRICS``, the outcome codes of one batch of first episodes, and
+    ``trace``: slot 0's ``TRACE_FIELDS`` per control step until its episode ends; ``gru`` (a
+    ``ManeuverGRU``) forecasts the traffic for the controller, constant velocity without it."""
     env = make_env("overtake", batch_size=episodes, seed=seed, heldout=True, layout=layout, **env_kw)
     sc = env.scenario
     if mode == "guided":
@@ -100,7 +107,8 @@ def run_mode(
     alive = torch.ones(n, dtype=torch.bool)
     outcome = torch.zeros(n, dtype=torch.int64)
     prev_vel = prev_acc = None
-    for _ in range(int(round(max_time_s / dt))):
+    trace = {name: [] for name in TRACE_FIELDS}
+    for step in range(int(round(max_time_s / dt))):
         if mode == "guided":
             ctl.restart_fresh_slots()
             gesturer()
@@ -123,6 +131,13 @@ def run_mode(
                 for name, value in (("jerk", jerk), ("lateral_acceleration", lateral), ("risk", risk)):
                     sums[name] += torch.where(alive, value, 0.0)
                 counts += count
+                if alive[0]:
+                    speed = torch.linalg.vector_norm(vel[0])
+                    for name, value in zip(
+                        TRACE_FIELDS,
+                        ((step + 1) * dt, drive.s_m[0], drive.d_m[0], speed, lateral[0], jerk[0], risk[0]),
+                    ):
+                        trace[name].append(float(value))
             prev_acc = acc
         prev_vel = vel
         outcome = torch.where(alive & done, td["info", "outcome"][:, 0], outcome)
@@ -132,6 +147,7 @@ def run_mode(
     outcome = torch.where(alive, OUTCOMES.index("time_limit"), outcome)
     result = {m: sums[m] / counts.clamp(min=1) for m in METRICS}
     result["outcome"] = outcome
+    result["trace"] = trace
     if mode == "guided":
         result["gestures"] = dict(gesturer.counts)
     return result
@@ -155,7 +171,8 @@ def paired_report(guided: dict, manual: dict) -> list[str]:
 def compare(
     layouts, episodes: int, seed: int, max_time_s: float, mpc: MpcConfig, gru=None, **env_kw
 ) -> tuple[dict, dict]:
-    """Both modes over every layout; per-episode results concatenated in the same (paired) order."""
+    """Both modes over every layout; per-episode results concatenated in the same (paired) order, and
+    ``trace`` the first layout's slot-0 situation."""
     runs = {"guided": [], "manual": []}
     for layout in layouts:
         for mode in runs:
@@ -163,6 +180,7 @@ def compare(
     joined = {}
     for mode, parts in runs.items():
         joined[mode] = {k: torch.cat([p[k] for p in parts]) for k in (*METRICS, "outcome")}
+        joined[mode]["trace"] = parts[0]["trace"]
         if mode == "guided":
             joined[mode]["gestures"] = [p["gestures"] for p in parts]
     return joined["guided"], joined["manual"]
@@ -192,6 +210,7 @@ def main(argv=None) -> None:
     cmp_.add_argument("--max-time", type=float, default=40.0, help="seconds per episode at most")
     cmp_.add_argument("--road-length", type=float, nargs=2, default=[300.0, 350.0])
     cmp_.add_argument("--gru", default=None, help="a ManeuverGRU state_dict: the controller's traffic forecast")
+    cmp_.add_argument("--figures", default=None, help="directory for the figures and comparison.json")
     spd = sub.add_parser("speed", help="controller control steps per second")
     spd.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])
     spd.add_argument("--solves", type=int, default=5)
@@ -222,6 +241,11 @@ def main(argv=None) -> None:
     )
     print("\n".join(paired_report(guided, manual)))
     print("gestures fired (guided):", guided["gestures"])
+    if args.figures:
+        from codriver.guidance.study_plots import write_comparison
+
+        for path in write_comparison(guided, manual, args.figures, title=f"layouts {' '.join(args.layouts)}"):
+            print(f"wrote {path}")
 
 
 if __name__ == "__main__":
