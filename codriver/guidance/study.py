@@ -2,10 +2,12 @@
 population of noisy, lagging human drivers) over the same overtaking situations, measured as the
 gesture-guidance paper's Table I measures vehicle performance: jerk, lateral acceleration and risk (the
 risk field Rc + Rb at the car's true position among the true traffic, without the driver's intention),
-per episode, with paired tests (scipy.stats); and the controller's speed.
+per episode, with paired tests (scipy.stats); the controller's speed; and ``alone``: the outcome rates
+of the controller without any hint (``mode="controller"``) on each layout.
 
     python -m codriver.guidance.study compare --episodes 8 --layouts test1 test3 --figures gesture_study
     python -m codriver.guidance.study speed --batch 1 64 1024
+    python -m codriver.guidance.study alone --layouts test1 test2 test3 test4 test5 --episodes 16
 
 ``--figures DIR`` writes the per-episode comparison and the first situation's vehicle traces in both
 modes (``codriver.guidance.study_plots``) and the numbers as ``comparison.json``.
@@ -91,14 +93,14 @@ def run_mode(
     ``ManeuverGRU``) forecasts the traffic for the controller, constant velocity without it."""
     env = make_env("overtake", batch_size=episodes, seed=seed, heldout=True, layout=layout, **env_kw)
     sc = env.scenario
-    if mode == "guided":
+    if mode in ("guided", "controller"):
         predictor = ManeuverPredictor(gru, env) if gru is not None else None
         ctl = GuidedController(env, mpc, predictor=predictor, seed=seed)
-        gesturer = SimulatedGesturer(env, ctl, seed=seed)
+        gesturer = SimulatedGesturer(env, ctl, seed=seed) if mode == "guided" else None
     elif mode == "manual":
         driver = ManualDriver(env, seed=seed)
     else:
-        raise ValueError(f"mode must be 'guided' or 'manual', got {mode!r}")
+        raise ValueError(f"mode must be 'guided', 'controller' or 'manual', got {mode!r}")
     td = env.reset()
     dt = sc.cfg.dt_s
     n = episodes
@@ -109,9 +111,10 @@ def run_mode(
     prev_vel = prev_acc = None
     trace = {name: [] for name in TRACE_FIELDS}
     for step in range(int(round(max_time_s / dt))):
-        if mode == "guided":
+        if mode != "manual":
             ctl.restart_fresh_slots()
-            gesturer()
+            if gesturer is not None:
+                gesturer()
             action = ctl(td)["action"]
         else:
             action = driver(td)
@@ -186,6 +189,12 @@ def compare(
     return joined["guided"], joined["manual"]
 
 
+def outcome_rates(outcome: torch.Tensor) -> dict[str, float]:
+    """Share of the episodes [N] per outcome name (``OUTCOMES``) that occurred."""
+    counts = torch.bincount(outcome, minlength=len(OUTCOMES))
+    return {name: int(c) / outcome.numel() for name, c in zip(OUTCOMES, counts.tolist()) if c}
+
+
 def controller_speed(batches, solves: int, mpc: MpcConfig, seed: int = 0) -> list[tuple[int, float]]:
     """(B, control steps per second of the whole batch) of the controller alone on an overtake env."""
     out = []
@@ -207,14 +216,18 @@ def main(argv=None) -> None:
     cmp_ = sub.add_parser("compare", help="guided vs manual driving over the same situations")
     cmp_.add_argument("--layouts", nargs="+", default=["test1", "test2", "test3", "test5"])
     cmp_.add_argument("--episodes", type=int, default=8, help="episodes per layout (paired across modes)")
-    cmp_.add_argument("--max-time", type=float, default=40.0, help="seconds per episode at most")
-    cmp_.add_argument("--road-length", type=float, nargs=2, default=[300.0, 350.0])
-    cmp_.add_argument("--gru", default=None, help="a ManeuverGRU state_dict: the controller's traffic forecast")
     cmp_.add_argument("--figures", default=None, help="directory for the figures and comparison.json")
+    alone = sub.add_parser("alone", help="outcome rates of the controller without hints, per layout")
+    alone.add_argument("--layouts", nargs="+", default=["test1", "test2", "test3", "test4", "test5"])
+    alone.add_argument("--episodes", type=int, default=16)
     spd = sub.add_parser("speed", help="controller control steps per second")
     spd.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])
     spd.add_argument("--solves", type=int, default=5)
-    for p in (cmp_, spd):
+    for p in (cmp_, alone):
+        p.add_argument("--max-time", type=float, default=40.0, help="seconds per episode at most")
+        p.add_argument("--road-length", type=float, nargs=2, default=[300.0, 350.0])
+        p.add_argument("--gru", default=None, help="a ManeuverGRU state_dict: the controller's traffic forecast")
+    for p in (cmp_, alone, spd):
         p.add_argument("--samples", type=int, default=MpcConfig.samples, help="MPPI samples per car")
         p.add_argument("--horizon", type=int, default=MpcConfig.horizon, help="H_p, model steps")
         p.add_argument("--seed", type=int, default=1000)
@@ -231,6 +244,21 @@ def main(argv=None) -> None:
             )
         return
     gru = ManeuverGRU.load(args.gru) if args.gru else None
+    if args.command == "alone":
+        for layout in args.layouts:
+            res = run_mode(
+                "controller",
+                layout,
+                args.episodes,
+                args.seed,
+                args.max_time,
+                mpc,
+                gru,
+                road_length_m=list(args.road_length),
+            )
+            rates = ", ".join(f"{name} {rate:.3f}" for name, rate in outcome_rates(res["outcome"]).items())
+            print(f"{layout}: {args.episodes} episodes: {rates}", flush=True)
+        return
     guided, manual = compare(
         args.layouts, args.episodes, args.seed, args.max_time, mpc, gru, road_length_m=list(args.road_length)
     )

@@ -18,3 +18,11 @@ def test_manual_driver_lags_the_expert_by_its_reaction_steps():
     for a in actions[:3]:
         torch.testing.assert_close(a, torch.zeros(2, 2))
     torch.testing.assert_close(actions[3], LaneExpert(env)(td))
+
+
+def test_outcome_rates_are_shares_of_the_episodes():
+    from codriver.envs.scenarios.multi_lane import OUTCOMES
+    from codriver.guidance.study import outcome_rates
+
+    codes = torch.tensor([OUTCOMES.index(n) for n in ("reached_end", "reached_end", "collision", "reached_end")])
+    assert outcome_rates(codes) == {"reached_end": 0.75, "collision": 0.25}
