@@ -31,6 +31,8 @@ from torchrl.envs import ExplorationType, exploration_type
 
 from codriver.collectors.factory import exploration_policy, replay_buffer
 from codriver.collectors.guidance import HumanGuidance
+from codriver.collectors.humans.participants import ParticipantPopulation
+from codriver.eval.participant_tally import PARTICIPANTS_FILE, ParticipantTally, participant_rows, write_participants
 from codriver.keys import ACTION, DONE, HUMAN_INTERVENE, INFO, NEXT, REWARD
 from codriver.losses.hirl import InterventionStartPenalty, intervention_starts
 from codriver.losses.hug_td3 import HugTD3Loss
@@ -107,6 +109,7 @@ class OffPolicyTrainer(Trainer):
         self.intervention_carry: torch.Tensor | None = None  # J and not done at the last step of the last batch
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
+        self.tally = ParticipantTally() if isinstance(self.human, ParticipantPopulation) else None
 
     def pretrain_actor(self) -> None:
         """Fit ``self.actor`` to ``algo.pretrain.demonstrations`` (recorded by the env's expert)."""
@@ -132,6 +135,7 @@ class OffPolicyTrainer(Trainer):
             "optim": {name: opt.state_dict() for name, opt in self.optim.items()},
             "noise": self.noise.state_dict(),
             "value_updates": self.value_updates,
+            "participant_tally": None if self.tally is None else self.tally.state_dict(),
         }
 
     def load_modules_state(self, state: dict[str, Any]) -> None:
@@ -140,6 +144,8 @@ class OffPolicyTrainer(Trainer):
             opt.load_state_dict(state["optim"][name])
         self.noise.load_state_dict(state["noise"])
         self.value_updates = state["value_updates"]
+        if self.tally is not None:
+            self.tally.load_state_dict(state.get("participant_tally"))
 
     def checkpointed_buffer(self):
         return self.buffer if self.cfg.checkpoint.save_replay_buffer else None
@@ -154,6 +160,7 @@ class OffPolicyTrainer(Trainer):
         algo = self.cfg.algo
         warm = self.warmup.active
         frames = batch.numel()
+        stats = self.study_stats(batch)  # of the env's reward, before HI-RL's penalty
         if self.penalty is not None:
             self.penalty(batch)
         self.buffer.extend(batch.reshape(-1))
@@ -163,7 +170,7 @@ class OffPolicyTrainer(Trainer):
         metrics: dict[str, float] = {
             "sigma": float(self.noise.sigma),
             "buffer": float(len(self.buffer)),
-            **self.study_stats(batch),
+            **stats,
         }
         if warm or len(self.buffer) < algo.batch_size:
             return metrics
@@ -230,8 +237,9 @@ class OffPolicyTrainer(Trainer):
         """What Hug-DRL reports during training: the mean reward per step, the mean length (steps) of
         the episodes that ended in ``batch`` (NaN if none), and with a human the share of guided steps
         and the number of interventions started (an intervention running on from the previous batch
-        is not counted again)."""
-        stats = {"reward_per_step": float(batch.get((NEXT, REWARD)).float().mean())}
+        is not counted again); with simulated participants it adds the batch to their tally."""
+        reward = batch.get((NEXT, REWARD))
+        stats = {"reward_per_step": float(reward.float().mean())}
         done = batch.get((NEXT, DONE))
         time_s = batch.get((NEXT, INFO, "time"), None)
         if time_s is not None:
@@ -244,7 +252,17 @@ class OffPolicyTrainer(Trainer):
             )
             stats["intervention_rate"] = float(intervene.float().mean())
             stats["intervention_starts"] = float(starts.sum())
+            if self.tally is not None:
+                self.tally.add(reward=reward, intervene=intervene, starts=starts, done=done)
         return stats
+
+    def save_checkpoint(self) -> None:
+        """The checkpoints, and with simulated participants ``participants.json`` (their tallies)."""
+        super().save_checkpoint()
+        if self.tally is not None and self.tally.per_slot is not None:
+            population = self.human.describe()
+            rows = participant_rows(self.tally, self.human.slot_participant, population["participants"])
+            write_participants(self.run_dir / PARTICIPANTS_FILE, rows, frames=self.frames, population=population)
 
     def _restart_env(self) -> None:
         super()._restart_env()

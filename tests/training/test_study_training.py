@@ -3,8 +3,10 @@ the expert's demonstrations, and the training statistics the study reports."""
 
 from __future__ import annotations
 
+import json
 import math
 
+import pytest
 import torch
 from hydra import compose, initialize_config_module
 from tensordict import TensorDict
@@ -91,3 +93,31 @@ def test_study_statistics_of_a_batch(tmp_path):
     assert stats["intervention_starts"] == 3  # slot 0: steps 0 and 3 (a new episode); slot 1: step 1
     again = trainer.study_stats(batch)  # slot 0 intervened on at the end of the last batch: step 0 is no start
     assert again["intervention_starts"] == 2
+
+
+def test_participants_tally_their_session_and_hirl_reports_the_env_reward(tmp_path):
+    trainer = _trainer(
+        tmp_path, "algo=hirl_td3", "env=overtake", "human=population", "human.num_participants=3",
+        "collector.num_envs=4", "env.road_bank_size=2", "obs_norm.init_steps=2",
+    )  # fmt: skip
+    steps = 6
+    with torch.no_grad():
+        batch = trainer.env.rollout(steps, trainer.policy, break_when_any_done=False)
+    intervene = torch.zeros(4, steps, 1, dtype=torch.bool)
+    intervene[0, 1:4] = intervene[3, 0] = intervene[1, 5] = True  # starts: slot 0 at 1, slot 3 at 0, slot 1 at 5
+    batch.set(HUMAN_INTERVENE, intervene)
+    env_reward = batch.get((NEXT, REWARD)).clone()
+    stats = trainer.update(batch)
+    assert stats["reward_per_step"] == pytest.approx(float(env_reward.mean()))  # not the penalised reward
+    assert float((batch.get((NEXT, REWARD)) - env_reward).sum()) == pytest.approx(3 * -10.0)
+    trainer.save_checkpoint()
+    rows = json.loads((tmp_path / "participants.json").read_text())["participants"]
+    assert [r["slots"] for r in rows] == [2, 1, 1]  # slots 0 and 3 are participant 0
+    assert [r["steps"] for r in rows] == [2 * steps, steps, steps]
+    assert [r["human_steps"] for r in rows] == [4, 1, 0]
+    assert [r["interventions"] for r in rows] == [2, 1, 0]
+    per_slot = env_reward.squeeze(-1).double().sum(-1)
+    assert rows[0]["reward"] == pytest.approx(float(per_slot[0] + per_slot[3]))
+    assert rows[2]["reward"] == pytest.approx(float(per_slot[2]))
+    traits = trainer.human.describe()["participants"]
+    assert rows[1]["reaction_delay_s"] == pytest.approx(traits["reaction_delay_s"][1])
