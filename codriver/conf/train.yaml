@@ -69,7 +69,9 @@ hydra:
         human=wheel              you, at a steering wheel with pedals in a live window (codriver[human])
         human=population         study participants: the expert with a delay, noise, bias, misses, fatigue
         study_method=hug_td3     (in +experiment=hug_drl_study) Hug-DRL guided by the participants
+        study_method=hug_td3_code  Hug-DRL in the released code's form (algo.loss.form=code)
         study_method=iarl_td3    IA-RL guided by the participants
+        study_method=iarl_td3_code IA-RL in the released code's form (algo.loss.form=code)
         study_method=hirl_td3    HI-RL guided by the participants
         study_method=td3         vanilla TD3, unguided
         study_scale=full         (in +experiment=hug_drl_study) 50 000 frames per run, 16 test episodes
@@ -91,7 +93,7 @@ hydra:
         +experiment=tor_gail     GAIL + BC + PPO on the take-over scenario, ML-Agents' settings (thesis)
         +experiment=tor_study    one leave-one-out fold of the take-over study (algo.demonstrations.held_out=P01..P12)
         +experiment=overtake_td3 TD3 on the overtaking scenario (env.layout=test1 ... test5 to test)
-        +experiment=hug_drl_study  Hug-DRL's study: 4 methods x 5 seeds, one multirun, then the test layouts
+        +experiment=hug_drl_study  Hug-DRL's study: 4 methods x 2 forms (TD3, HI-RL once) x 5 seeds, then the test layouts
         +experiment=lane_change_ppo  PPO with the lane-change paper's 500-300-100 tanh networks
 
       Hyper-parameter presets (add with +hparams=<name>):
