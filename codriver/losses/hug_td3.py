@@ -183,9 +183,9 @@ class HugTD3Loss(TD3Loss):
         raise ValueError(f"{key!r} has shape {tuple(value.shape)}, expected {(*like.shape, 1)}")
 
     def _q1(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
-        """Q1 of ``td`` under stacked critic ``params`` (the first of the vmapped critics)."""
-        expanded = td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size)
-        return self._vmap_qvalue_network00(expanded, params).get(self.tensor_keys.state_action_value).squeeze(-1)[0]
+        """Q1 of ``td`` under stacked critic ``params``: the first critic alone (``params[:1]``)."""
+        first = td.select(*self.qvalue_network.in_keys, strict=False).unsqueeze(0)
+        return self._vmap_qvalue_network00(first, params[:1]).get(self.tensor_keys.state_action_value).squeeze(-1)[0]
 
     def _guidance_weight(
         self, tensordict: TensorDictBase, policy_td: TensorDictBase, human_action: torch.Tensor, q_policy: torch.Tensor
@@ -206,8 +206,8 @@ class HugTD3Loss(TD3Loss):
                 advantage = q_advantage(q_human, q_policy.detach(), self.max_exponent)
                 return hug_weight_paper(advantage, decay)
             policy_action_td = policy_td.select(*self.qvalue_network.in_keys, strict=False).detach()
-            q_human = self._q1(human_td, self.target_qvalue_network_params)
-            q_policy_target = self._q1(policy_action_td, self.target_qvalue_network_params)
+            both = torch.cat([human_td, policy_action_td])  # one target-critic pass for both actions
+            q_human, q_policy_target = self._q1(both, self.target_qvalue_network_params).chunk(2)
             return hug_weight_code(q_advantage(q_human, q_policy_target, self.max_exponent), decay)
 
     def _human_action(
