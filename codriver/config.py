@@ -344,7 +344,8 @@ class EvaluateSchema:
     line sets it (``env.compile=false``),
     ``track`` a built-in track or a track CSV (race), ``heldout`` the held-out road bank (else the
     training bank) when no track is given; ``env_overrides`` reach any other scenario field.
-    The first ``video_episodes`` episodes are filmed (bird's-eye, ``video_size_px`` square, every
+    ``plots`` draws ``episodes.png`` (false: none, e.g. a study's test layouts, which need only
+    ``summary.json``). The first ``video_episodes`` episodes are filmed (bird's-eye, ``video_size_px`` square, every
     ``video_stride``-th step) into ``episode_<i>.gif`` and ``video.mcap``; 0 films none.
     ``analysis`` (race) analyses the first episode on each circuit against the car's reference lap
     (``codriver.eval.lap_analysis``): ``lap_analysis_<circuit>.png``, ``lap_analysis.md``,
@@ -362,6 +363,7 @@ class EvaluateSchema:
     seed: int = 12345
     device: str = "cpu"
     scenes: int = 4
+    plots: bool = True
     video_episodes: int = 1
     video_stride: int = 2
     video_size_px: int = 256

@@ -46,6 +46,7 @@ hydra:
         seed=12345               seeds the roads and starts
         device=cpu               cpu | cuda | cuda:<i> | auto
         scenes=4                 episodes drawn as Foxglove scenes into episodes.mcap (0: no file)
+        plots=true               episodes.png: the paths and speed profiles (false: no figure)
         video_episodes=1         episodes filmed into episode_<i>.gif and video.mcap (0: no video)
         video_stride=2           film every <n>th step
         video_size_px=256        side of the square video frames, pixels

@@ -253,14 +253,15 @@ def run_evaluation(cfg: DictConfig, env_fields: list[str] = ()) -> dict:
     (out / "summary.json").write_text(json.dumps(record, indent=2) + "\n")
     table = markdown_table(summary, per_episode)
     (out / "summary.md").write_text(table)
-    plot_episodes(
-        out / "episodes.png",
-        env,
-        rollout,
-        poses,
-        title=run_title(cfg, run_cfg, state["frames"], which),
-        track=cfg.track,
-    )
+    if cfg.plots:
+        plot_episodes(
+            out / "episodes.png",
+            env,
+            rollout,
+            poses,
+            title=run_title(cfg, run_cfg, state["frames"], which),
+            track=cfg.track,
+        )
     t0_ns = time.time_ns()
     dt_s = float(getattr(env, "base_env", env).scenario.cfg.dt_s)
     starts = episode_start_times_ns(first_episode_mask(rollout).cpu().numpy(), dt_s, t0_ns)

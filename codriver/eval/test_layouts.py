@@ -27,10 +27,17 @@ def layout_summary_path(run_dir: str | Path, layout: str) -> Path:
 
 
 def evaluate_layouts(
-    run_dir: str | Path, layouts: list[str], *, episodes: int, max_steps: int, seed: int, which: str = "last"
+    run_dir: str | Path,
+    layouts: list[str],
+    *,
+    episodes: int,
+    max_steps: int,
+    seed: int,
+    which: str = "last",
+    plots: bool = True,
 ) -> dict[str, dict]:
     """Evaluate the policy of ``run_dir`` (checkpoint ``which``) deterministically on each overtaking
-    layout (``env.layout``); returns {layout: summary record}."""
+    layout (``env.layout``); returns {layout: summary record}. ``plots``: each layout's episodes.png."""
     from codriver.eval.evaluate import run_evaluation
 
     records = {}
@@ -44,6 +51,7 @@ def evaluate_layouts(
                 "max_steps": max_steps,
                 "seed": seed,
                 "scenes": 0,
+                "plots": plots,
                 "video_episodes": 0,
                 "env_overrides": {"layout": layout, "compile": False},
                 "out": str(layout_summary_path(run_dir, layout).parent),
@@ -54,17 +62,22 @@ def evaluate_layouts(
 
 
 class TestLayoutsCallback(Callback):
-    """After each successful training job, evaluate its run on ``layouts``."""
+    """After each successful training job, evaluate its run on ``layouts`` (``plots``: each layout's
+    episodes.png; the study's report reads only the summaries)."""
 
-    def __init__(self, layouts: list[str], episodes: int = 8, max_steps: int = 1000, seed: int = 12345) -> None:
+    def __init__(
+        self, layouts: list[str], episodes: int = 8, max_steps: int = 1000, seed: int = 12345, plots: bool = True
+    ) -> None:
         if not layouts:
             raise ValueError("hydra.callbacks.test_layouts.layouts is empty")
         self.layouts = list(layouts)
-        self.episodes, self.max_steps, self.seed = episodes, max_steps, seed
+        self.episodes, self.max_steps, self.seed, self.plots = episodes, max_steps, seed, plots
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs) -> None:
         if job_return.status != JobStatus.COMPLETED:
             return
         run_dir = job_return.hydra_cfg.hydra.runtime.output_dir
-        evaluate_layouts(run_dir, self.layouts, episodes=self.episodes, max_steps=self.max_steps, seed=self.seed)
+        evaluate_layouts(
+            run_dir, self.layouts, episodes=self.episodes, max_steps=self.max_steps, seed=self.seed, plots=self.plots
+        )
         log.info("evaluated %s on %s", run_dir, ", ".join(self.layouts))
