@@ -75,6 +75,7 @@ hydra:
         study_method=hirl_td3    HI-RL guided by the participants
         study_method=td3         vanilla TD3, unguided
         study_scale=full         (in +experiment=hug_drl_study) 50 000 frames per run, 16 test episodes
+        study_scale=short        sized for about 40 min on 2 cores (see its file), 40 slots, one per participant
         study_scale=small        minutes per run: checks the study end to end
         scale=full               the chosen groups' sizes as they are
         scale=smoke              seconds-long runs of any algo: small batches, evaluations, road banks

@@ -6,10 +6,11 @@ import json
 import math
 
 import pytest
+from hydra import compose, initialize_config_module
 
 from codriver.config import register
 from codriver.eval.evaluate import main as eval_main
-from codriver.eval.hug_study import load_study, study_report
+from codriver.eval.hug_study import load_study, run_form, study_report
 from codriver.logger import MCAPLogger
 
 register()
@@ -152,3 +153,23 @@ def test_the_subcommand_writes_the_report_and_the_figures(study, tmp_path, capsy
     with pytest.raises(SystemExit) as exit_info:
         eval_main(["hug-study", str(tmp_path / "not_there")])
     assert exit_info.value.code == 2
+
+
+def test_the_study_sweeps_both_forms_with_td3_and_hirl_once():
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        study = compose("train", overrides=["+experiment=hug_drl_study"], return_hydra_config=True)
+        arms = study.hydra.sweeper.params.study_method.split(",")
+        forms = {
+            arm: run_form(compose("train", overrides=["+experiment=hug_drl_study", f"study_method={arm}"]))
+            for arm in arms
+        }
+    assert forms == {"hug_td3": "paper", "hug_td3_code": "code", "iarl_td3": "paper", "iarl_td3_code": "code",
+                     "hirl_td3": None, "td3": None}  # fmt: skip
+
+
+def test_the_short_scale_gives_each_participant_one_slot_and_one_update_per_frame():
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        cfg = compose("train", overrides=["+experiment=hug_drl_study", "study_scale=short"])
+    assert cfg.collector.num_envs == cfg.human.num_participants == 40
+    assert cfg.algo.updates_per_batch == cfg.collector.num_envs * cfg.collector.steps_per_env
+    assert cfg.total_frames % (cfg.collector.num_envs * cfg.collector.steps_per_env) == 0
