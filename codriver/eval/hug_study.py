@@ -405,7 +405,7 @@ def _participants_markdown(report: dict) -> list[str]:
     rows = []
     for key in sorted(people, key=lambda k: (str(k[0]), k[1])):
         person = people[key]
-        cells = [str(person["id"]), *(format_number(person[t]) for t in TRAITS)]
+        cells = [str(person["id"]), *(f"{person[t]:.3f}" for t in TRAITS)]
         for m in guided:
             p = by_method[m].get(key)
             cells.append(
