@@ -11,7 +11,8 @@ The checks: the same participants driving their situations again with fresh nois
 (the null: the tests should find few differences) and the participants with ``reaction_factor`` x their
 median take-over time (a deliberately different "model": the tests should find it in most folds, the
 power the thesis never showed). Writes ``tables.md`` (Tables 5.1-5.4 beside the thesis' printed
-values) and ``study.json``.
+values), ``study.json`` and, per comparison, Figures 5.8-5.9 (``figure_5_8_<name>.png``: positive
+outcomes per driver, ``figure_5_9_<name>.png``: mean speed, sorted, the model beside the driver).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from codriver.collectors.humans.tor_population import (
 from codriver.eval.cli import parse_command_line
 from codriver.eval.evaluate import build_policy, load_run
 from codriver.eval.summarize import find_runs
+from codriver.eval.tor_figures import write_driver_figures
 from codriver.eval.tor_study import FoldComparison, compare_fold, study_decisions
 from codriver.eval.tor_thesis import TABLE_5_1, TABLE_5_2, TABLE_5_3_P, TABLE_5_4_P
 from codriver.keys import ACTION, OBSERVATION
@@ -199,7 +201,8 @@ USAGE = """usage: codriver-eval tor-study <participants dir> [key=value ...]
 The take-over study (thesis chapter 5): records the synthetic participants into the directory when it
 holds none yet, runs the null check (the same drivers again) and the power check (reaction_factor x
 their take-over time) and, with runs, replays every leave-one-out fold's model on its held-out
-participant's situations. Writes tables.md (Tables 5.1-5.4 beside the thesis') and study.json.
+participant's situations. Writes tables.md (Tables 5.1-5.4 beside the thesis'), study.json and Figures
+5.8-5.9 (figure_5_8_<check>.png, figure_5_9_<check>.png: outcomes and mean speed per driver, sorted).
 
 keys:
   runs=<multirun dir>      the +experiment=tor_study folds to compare (default: none, the checks only)
@@ -255,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, folds in checks.items():
         results[name] = {"folds": [f.to_dict() for f in folds], "decisions": study_decisions(folds)}
         text.append(f"# {name}\n\n{format_tables(folds)}")
+        write_driver_figures(results[name]["folds"], out, name, "model" if name == "models" else name)
     (out / "tables.md").write_text("\n".join(text))
     (out / "study.json").write_text(json.dumps(results, indent=2, default=float) + "\n")
     for name, result in results.items():
@@ -262,5 +266,5 @@ def main(argv: list[str] | None = None) -> int:
             f"{f} {d['not_different_holm']}/{len(result['folds'])}" for f, d in result["decisions"].items()
         )
         print(f"codriver-eval tor-study: {name}: not different (Holm): {summary}")
-    print(f"codriver-eval tor-study: wrote {out / 'tables.md'} and {out / 'study.json'}")
+    print(f"codriver-eval tor-study: wrote {out / 'tables.md'}, {out / 'study.json'} and Figures 5.8-5.9 in {out}")
     return 0
