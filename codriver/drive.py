@@ -4,6 +4,7 @@
     codriver-drive env=overtake policy=expert            # the scenario's expert drives; take over at will
     codriver-drive env=overtake policy=outputs/<run>      # a trained policy (run dir, .pt file or pretrained)
     codriver-drive env=race human=wheel                   # a steering wheel with pedals (or human=gamepad)
+    codriver-drive tor-study participant=P01             # the take-over study's protocol (window/tor_session.py)
 
 Whoever drives, holding a driving key (or moving the wheel, pressing a pedal) hands control to the
 person (Hug-DRL eq. 2); the heads-up line says who drives. Every step of the person's slot is
@@ -109,6 +110,10 @@ def main(argv=None) -> int:
     from codriver.window.humans import live_human
 
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["tor-study"]:
+        from codriver.window.tor_session import main as tor_study_main
+
+        return tor_study_main(argv[1:])
     args = parse_command_line(
         argv, DriveArgs, prog=PROG, positional="env", usage=__doc__ + "\n" + DriveArgs.__doc__, example=EXAMPLE
     )

@@ -28,17 +28,19 @@ from omegaconf import MISSING, OmegaConf
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
+from codriver.collectors.demonstration_stream import HEADER_FILE, is_demonstration_stream, load_demonstration_stream
 from codriver.collectors.demonstrations import METADATA_FILE, load_demonstrations
 from codriver.collectors.humans.tor_population import (
+    RECORD_FIELDS,
     Situations,
     drive_situations,
-    participant_id,
     participants_policy,
     record_study_participants,
     study_participants,
     study_situations,
     tor_records,
 )
+from codriver.envs import OUTCOMES
 from codriver.eval.cli import parse_command_line
 from codriver.eval.evaluate import build_policy, load_run
 from codriver.eval.summarize import find_runs
@@ -48,67 +50,124 @@ from codriver.eval.tor_thesis import TABLE_5_1, TABLE_5_2, TABLE_5_3_P, TABLE_5_
 from codriver.keys import ACTION, OBSERVATION
 
 MPS_TO_KMH = 3.6
+RECORD_STREAM = "tor_records"
+"""A live participant's TOR records: a demonstration stream in their session's directory."""
 
 
 class FoldPolicies(TensorDictModuleBase):
-    """Every fold's model at once: slot b is driven by the model of its participant's fold, each on the
-    observation standardised by its own run's normaliser."""
+    """Every fold's model at once: row b is driven by the model of fold ``row_fold[b]``, on the
+    observation standardised by that run's normaliser; each model runs on its own rows only."""
 
-    def __init__(self, actors: list, obs_norms: list, slot_fold: torch.Tensor) -> None:
+    def __init__(self, actors: list, obs_norms: list, row_fold: torch.Tensor) -> None:
         super().__init__()
         self.actors = torch.nn.ModuleList(actors)
         self.obs_norms = obs_norms
-        self.slot_fold = slot_fold
+        self.fold_rows = [torch.nonzero(row_fold == fold).squeeze(-1) for fold in range(len(actors))]
         self.in_keys, self.out_keys = [OBSERVATION], [ACTION]
 
     def forward(self, td):
         observation = td.get(OBSERVATION)
         action = None
-        for fold, (actor, norm) in enumerate(zip(self.actors, self.obs_norms, strict=True)):
-            obs = observation if norm is None else (observation - norm[0]) / norm[1]
-            out = actor(TensorDict({OBSERVATION: obs}, td.batch_size)).get(ACTION)
-            action = out.clone() if action is None else action
-            action[self.slot_fold == fold] = out[self.slot_fold == fold]
+        for actor, norm, rows in zip(self.actors, self.obs_norms, self.fold_rows, strict=True):
+            obs = observation[rows] if norm is None else (observation[rows] - norm[0]) / norm[1]
+            out = actor(TensorDict({OBSERVATION: obs}, [rows.numel()])).get(ACTION)
+            action = out.new_zeros(observation.shape[0], out.shape[-1]) if action is None else action
+            action[rows] = out
         td.set(ACTION, action)
         return td
 
 
-def fold_models(runs_dir: str | Path, ids: list[str], obs_dim: int, action_spec) -> tuple[list, list]:
-    """Actors and observation normalisers of the ``last`` checkpoint of each fold run under ``runs_dir``
-    (keyed by its ``algo.demonstrations.held_out``), in ``ids`` order."""
-    by_held_out = {}
+def fold_models(runs_dir: str | Path, obs_dim: int, action_spec) -> dict[str, tuple]:
+    """(actor, observation normaliser) of the ``last`` checkpoint of each fold run under ``runs_dir``,
+    by its held-out participant (``algo.demonstrations.held_out``)."""
+    models = {}
     for run_dir in find_runs(runs_dir):
         run_cfg, state = load_run(run_dir, "last")
-        by_held_out[OmegaConf.select(run_cfg, "algo.demonstrations.held_out")] = (run_cfg, state)
-    missing = [pid for pid in ids if pid not in by_held_out]
-    if missing:
-        raise FileNotFoundError(f"runs={runs_dir}: no fold run for held-out participant(s) {missing}")
-    actors, norms = [], []
-    for pid in ids:
-        run_cfg, state = by_held_out[pid]
-        actors.append(build_policy(run_cfg, state, obs_dim, action_spec, torch.device("cpu")))
-        norms.append(state["obs_norm"])
-    return actors, norms
+        held_out = OmegaConf.select(run_cfg, "algo.demonstrations.held_out")
+        if held_out is None:
+            raise ValueError(f"runs={runs_dir}: {run_dir} is not a fold of the study (no algo.demonstrations.held_out)")
+        if held_out in models:
+            raise ValueError(f"runs={runs_dir}: two fold runs hold out {held_out}")
+        actor = build_policy(run_cfg, state, obs_dim, action_spec, torch.device("cpu"))
+        models[held_out] = (actor, state["obs_norm"])
+    if not models:
+        raise FileNotFoundError(f"runs={runs_dir}: no fold runs in it")
+    return models
 
 
-def load_participants(directory: Path) -> tuple[Situations, dict[str, dict[str, np.ndarray]]]:
-    """The situations and every participant's TOR records from the recorded sets under ``directory``."""
-    records, situations = {}, None
-    for path in sorted(p for p in directory.iterdir() if (p / METADATA_FILE).is_file()):
-        _, metadata = load_demonstrations(path)
-        records[metadata["driver"]] = {k: np.asarray(v) for k, v in metadata["tor_records"].items()}
-        s = metadata["situations"]
-        situations = Situations(tuple(s["counts"]), s["env_seed"], tuple(sorted(s["env_overrides"].items())))
-    return situations, records
+def replay_folds(models: dict[str, tuple], situations: Situations, human: dict) -> dict[str, torch.Tensor]:
+    """The TOR records [B] of every fold's model driving its held-out participant's situations (the
+    slots they drove), in one batched env of just those slots; rows of other slots stay 0."""
+    unknown = sorted(set(models) - set(human))
+    if unknown:
+        raise ValueError(f"fold runs hold out {unknown}, who are not among the participants {sorted(human)}")
+    ids = sorted(models)
+    slots = torch.cat([torch.as_tensor(human[pid]["slot"], dtype=torch.int64) for pid in ids])
+    row_fold = torch.cat([torch.full((len(human[pid]["slot"]),), k) for k, pid in enumerate(ids)])
+    env = situations.env(batch_size=slots.numel())
+    policy = FoldPolicies([models[pid][0] for pid in ids], [models[pid][1] for pid in ids], row_fold)
+    replayed = tor_records(drive_situations(policy, situations, env, slots=slots))
+    full = {}
+    for name, value in replayed.items():
+        full[name] = value.new_zeros(situations.total)
+        full[name][slots] = value
+    return full
 
 
-def compare_all(rollout_records: dict, situations: Situations, human: dict) -> list[FoldComparison]:
-    """``compare_fold`` of every participant against the slots of ``rollout_records`` they own."""
+def tor_record_fields(env) -> dict[str, tuple[torch.dtype, tuple[int, ...]]]:
+    """The fields of a live participant's TOR record stream (``RECORD_STREAM``): the env's TOR
+    manager record (``RECORD_FIELDS``, dtypes of its info spec) and the situation's ``slot``."""
+    shapes = getattr(env, "base_env", env).scenario.info_shapes()
+    return {**{name: (shapes[name][1], ()) for name in RECORD_FIELDS}, "slot": (torch.int64, ())}
+
+
+def _situations(metadata: dict) -> Situations:
+    s = metadata["situations"]
+    return Situations(tuple(s["counts"]), s["env_seed"], tuple(sorted(s["env_overrides"].items())))
+
+
+def is_participant(path: Path) -> bool:
+    """Whether ``path`` holds a participant: a recorded set or a live session's stream."""
+    return (path / METADATA_FILE).is_file() or is_demonstration_stream(path)
+
+
+def load_participants(directory: Path) -> tuple[Situations, dict[str, dict[str, np.ndarray]], set[str]]:
+    """The situations and every participant's TOR records (``RECORD_FIELDS``, ``positive`` and the
+    situations' ``slot``) from the participants under ``directory``: recorded sets of the synthetic
+    participants (``record_study_participants``) or live sessions (``codriver-drive tor-study``: a
+    demonstration stream with a ``RECORD_STREAM`` stream of one row per situation driven), and the
+    ids of the live ones."""
+    records, situations, live = {}, {}, set()
+    for path in sorted(p for p in directory.iterdir() if is_participant(p)):
+        if is_demonstration_stream(path):
+            metadata = json.loads((path / HEADER_FILE).read_text())
+            rows, _ = load_demonstration_stream(path / RECORD_STREAM)
+            own = {name: rows.get(name).numpy() for name in (*RECORD_FIELDS, "slot")}
+            own["positive"] = own["outcome"] == OUTCOMES.index("reached_end")
+            live.add(metadata["driver"])
+        else:
+            _, metadata = load_demonstrations(path)
+            own = {k: np.asarray(v) for k, v in metadata["tor_records"].items()}
+            own["slot"] = np.arange(*metadata["slots"])
+        records[metadata["driver"]] = own
+        situations[metadata["driver"]] = _situations(metadata)
+    if any(s != next(iter(situations.values())) for s in situations.values()):
+        raise ValueError(
+            f"{directory}: the participants drove different situations (seed, counts or env overrides): "
+            + ", ".join(f"{pid}: {s}" for pid, s in situations.items())
+        )
+    if not situations:
+        raise FileNotFoundError(f"{directory}: no participants' recordings in it")
+    return next(iter(situations.values())), records, live
+
+
+def compare_all(rollout_records: dict, human: dict) -> list[FoldComparison]:
+    """``compare_fold`` of every participant of ``human`` against the slots of ``rollout_records``
+    they drove (their ``slot`` records)."""
     folds = []
-    for index in range(len(situations.counts)):
-        slots, pid = situations.slots(index), participant_id(index)
-        model = {name: value[slots].numpy() for name, value in rollout_records.items()}
-        folds.append(compare_fold(pid, model, human[pid]))
+    for pid, own in human.items():
+        model = {name: value[torch.as_tensor(own["slot"])].numpy() for name, value in rollout_records.items()}
+        folds.append(compare_fold(pid, model, own))
     return folds
 
 
@@ -183,17 +242,30 @@ def format_tables(folds: list[FoldComparison]) -> str:
 
 
 @dataclass
-class StudyArgs:
-    participants: str = MISSING
-    runs: Optional[str] = None
-    out: str = "tor_study/results"
+class SituationArgs:
+    """The keys that fix the study's situations, shared by ``codriver-eval tor-study`` and
+    ``codriver-drive tor-study`` (the same keys give the same roads and TOR positions)."""
+
     seed: int = 0
-    reaction_factor: float = 2.0
     participants_count: int = 12
     situations: list = field(default_factory=lambda: [45, 75])
     """[min, max] TOR situations per participant (the thesis: 45-75)."""
     road_length_m: Optional[list] = None
     """[min, max] road length of the situations; None: the TOR scenario's."""
+
+    def study_situations(self) -> Situations:
+        overrides = {} if self.road_length_m is None else {"road_length_m": [float(v) for v in self.road_length_m]}
+        return study_situations(self.participants_count, self.seed, tuple(self.situations), **overrides)
+
+
+@dataclass
+class StudyArgs(SituationArgs):
+    participants: str = MISSING
+    runs: Optional[str] = None
+    out: str = "tor_study/results"
+    reaction_factor: float = 2.0
+    checks: bool = True
+    """Run the null and power checks (on the synthetic participants only)."""
 
 
 USAGE = """usage: codriver-eval tor-study <participants dir> [key=value ...]
@@ -209,6 +281,7 @@ keys:
   out=tor_study/results    output directory
   seed=0                   seeds the participants, their situations and the checks
   reaction_factor=2.0      the power check's take-over time factor
+  checks=true              run the null and power checks (synthetic participants only)
   participants_count=12    participants to record
   situations=[45,75]       [min, max] TOR situations per participant
   road_length_m=null       [min, max] road length of the situations (default: the TOR scenario's)
@@ -228,32 +301,31 @@ def main(argv: list[str] | None = None) -> int:
     )
     directory, out = Path(args.participants), Path(args.out)
     drivers = study_participants(args.participants_count, seed=args.seed)
-    if not directory.is_dir() or not any((p / METADATA_FILE).is_file() for p in directory.iterdir()):
-        overrides = {} if args.road_length_m is None else {"road_length_m": [float(v) for v in args.road_length_m]}
-        situations = study_situations(args.participants_count, args.seed, tuple(args.situations), **overrides)
-        record_study_participants(directory, drivers, situations, seed=args.seed)
-    situations, human = load_participants(directory)
-    env = situations.env()
-    results = {}
-    again = tor_records(
-        drive_situations(participants_policy(env, drivers, situations, seed=args.seed + 1), situations, env)
-    )
-    slower = drivers.clone()
-    slower.reaction_median_s *= args.reaction_factor
-    different = tor_records(
-        drive_situations(participants_policy(env, slower, situations, seed=args.seed + 2), situations, env)
-    )
-    checks = {
-        "same_drivers_again": compare_all(again, situations, human),
-        f"reaction_x{args.reaction_factor:g}": compare_all(different, situations, human),
-    }
+    if not directory.is_dir() or not any(is_participant(p) for p in directory.iterdir()):
+        record_study_participants(directory, drivers, args.study_situations(), seed=args.seed)
+    situations, human, live = load_participants(directory)
+    synthetic = {pid: records for pid, records in human.items() if pid not in live}
+    checks = {}
+    if args.checks and synthetic:
+        env = situations.env()
+        again = participants_policy(env, drivers, situations, seed=args.seed + 1)
+        checks["same_drivers_again"] = compare_all(tor_records(drive_situations(again, situations, env)), synthetic)
+        slower = drivers.clone()
+        slower.reaction_median_s *= args.reaction_factor
+        different = participants_policy(env, slower, situations, seed=args.seed + 2)
+        checks[f"reaction_x{args.reaction_factor:g}"] = compare_all(
+            tor_records(drive_situations(different, situations, env)), synthetic
+        )
     if args.runs is not None:
-        ids = [participant_id(k) for k in range(len(situations.counts))]
-        obs_dim = int(env.observation_spec[OBSERVATION].shape[-1])
-        actors, norms = fold_models(args.runs, ids, obs_dim, env.action_spec_unbatched)
-        policy = FoldPolicies(actors, norms, situations.slot_participant())
-        checks["models"] = compare_all(tor_records(drive_situations(policy, situations, env)), situations, human)
+        probe = situations.env(batch_size=1)
+        obs_dim = int(probe.observation_spec[OBSERVATION].shape[-1])
+        models = fold_models(args.runs, obs_dim, probe.action_spec_unbatched)
+        replayed = replay_folds(models, situations, human)
+        checks["models"] = compare_all(replayed, {pid: human[pid] for pid in sorted(models)})
+    if not checks:
+        raise SystemExit("codriver-eval tor-study: nothing to compare: checks=false and no runs=")
     out.mkdir(parents=True, exist_ok=True)
+    results = {}
     text = []
     for name, folds in checks.items():
         results[name] = {"folds": [f.to_dict() for f in folds], "decisions": study_decisions(folds)}

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from codriver.collectors.demonstration_stream import is_demonstration_stream
 from codriver.collectors.demonstrations import METADATA_FILE, load_demonstrations, record_demonstrations
 from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
 from codriver.keys import ACTION, OBSERVATION
@@ -59,12 +60,17 @@ def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:
 
 
 def fold_demonstrations(directory: str | Path, held_out: str | None) -> dict[str, TensorDictBase]:
-    """The demonstration sets under ``directory`` (one per sub-directory) by driver, but ``held_out``'s.
+    """The demonstration sets under ``directory`` (one per sub-directory: a recorded set or a person's
+    stream) by driver, but ``held_out``'s.
 
     A leave-one-out fold trains on these; ``held_out`` must name one of the drivers (a typo would
     otherwise silently train on everyone)."""
     directory = Path(directory)
-    sets = sorted(p for p in directory.iterdir() if (p / METADATA_FILE).is_file()) if directory.is_dir() else []
+    sets = (
+        sorted(p for p in directory.iterdir() if (p / METADATA_FILE).is_file() or is_demonstration_stream(p))
+        if directory.is_dir()
+        else []
+    )
     if not sets:
         raise FileNotFoundError(f"algo.demonstrations.path={directory}: no demonstration set in it or under it")
     by_driver = {}

@@ -118,16 +118,23 @@ class DriveWindow:
         """Draw the scene and the heads-up line, flip; returns the time the frame was shown."""
         pg = self.pygame
         self.screen.fill(GRASS)
-        self.scene.draw(self.screen, self.slot, (0, HUD_PX))
+        self.draw_view()
         label, in_control = self.driver()
         if in_control and not self._was_in_control:
             self.interventions += 1
         self._was_in_control = in_control
-        pg.draw.rect(self.screen, HUD_BACK, pg.Rect(0, 0, self.screen.get_width(), HUD_PX))
+        pg.draw.rect(self.screen, self.hud_background(), pg.Rect(0, 0, self.screen.get_width(), HUD_PX))
         text = self.font.render(self.hud_line(label), True, HUD_HUMAN if in_control else HUD_TEXT)
         self.screen.blit(text, (8, (HUD_PX - text.get_height()) // 2))
         pg.display.flip()
         return time.monotonic()
+
+    def draw_view(self) -> None:
+        """Draw what the person sees below the heads-up line: the scene of the window's slot."""
+        self.scene.draw(self.screen, self.slot, (0, HUD_PX))
+
+    def hud_background(self) -> tuple[int, int, int]:
+        return HUD_BACK
 
     def hud_line(self, label: str) -> str:
         car = self.env.drive_state.vehicle

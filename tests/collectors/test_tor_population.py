@@ -80,3 +80,22 @@ def test_a_fold_never_holds_the_held_out_drivers_demonstrations(tmp_path):
     assert not (merged.get(OBSERVATION)[:, None, :] == held_out_obs[None]).all(-1).any()
     with pytest.raises(ValueError, match="held_out=P2: no such driver"):
         fold_demonstrations(tmp_path, "P2")
+
+
+def test_a_subset_of_slots_replays_its_situations_exactly():
+    """drive_situations(slots=...) gives row b the situation of slot slots[b]: the records equal the
+    full run's at those slots (a replay of one fold's participant needs only their slots)."""
+    from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
+
+    situations = study_situations(num=3, per_participant=(2, 2), **SHORT)
+    full_env = situations.env()
+    full = tor_records(drive_situations(ExpertPolicy(scenario_expert(full_env)), situations, full_env))
+    slots = torch.tensor([5, 2, 3])
+    env = situations.env(batch_size=3)
+    part = tor_records(drive_situations(ExpertPolicy(scenario_expert(env)), situations, env, slots=slots))
+    assert torch.equal(part["road_id"], full["road_id"][slots]) and torch.equal(part["outcome"], full["outcome"][slots])
+    torch.testing.assert_close(part["tor_position"], full["tor_position"][slots])
+    torch.testing.assert_close(part["average_speed"], full["average_speed"][slots])
+    assert len(set(full["tor_position"][slots].tolist())) == 3  # three different situations
+    with pytest.raises(ValueError, match="slots must be"):
+        drive_situations(ExpertPolicy(scenario_expert(env)), situations, env, slots=torch.tensor([0, 1, 6]))

@@ -82,3 +82,32 @@ def test_study_command_records_participants_and_runs_the_checks(tmp_path, capsys
     tables = (out / "tables.md").read_text()
     assert "Table 5.4" in tables and "| P03 |" in tables
     assert "reaction_x2: not different (Holm)" in capsys.readouterr().out
+    for check in study:
+        assert (out / f"figure_5_8_{check}.png").is_file() and (out / f"figure_5_9_{check}.png").is_file()
+
+
+def test_fold_policies_route_each_row_to_its_folds_model():
+    """Row b gets fold row_fold[b]'s model on its own normalised observation, each model on its rows only."""
+    import torch
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+
+    from codriver.eval.tor_pipeline import FoldPolicies
+
+    seen = []
+
+    def scaled(k):
+        def act(obs):
+            seen.append((k, obs.shape[0]))
+            return k * obs[:, :2]
+
+        return TensorDictModule(act, in_keys=["observation"], out_keys=["action"])
+
+    norms = [None, (torch.ones(3), 2 * torch.ones(3))]
+    policy = FoldPolicies([scaled(1.0), scaled(10.0)], norms, torch.tensor([1, 0, 1, 1]))
+    obs = torch.arange(12.0).reshape(4, 3)
+    action = policy(TensorDict({"observation": obs}, [4])).get("action")
+    fold_1 = 10 * (obs[:, :2] - 1) / 2
+    expected = torch.stack([fold_1[0], obs[1, :2], fold_1[2], fold_1[3]])
+    torch.testing.assert_close(action, expected)
+    assert sorted(seen) == [(1.0, 1), (10.0, 3)]

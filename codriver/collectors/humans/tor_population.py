@@ -32,6 +32,7 @@ from codriver.collectors.guidance import HumanGuidance, NeutralPolicy
 from codriver.collectors.humans.experts import AutopilotExpert
 from codriver.collectors.humans.population import DriverParams, HumanPopulation, PopulationRanges, sample_drivers
 from codriver.envs import OUTCOMES, make_env
+from codriver.envs.rng import slot_streams
 from codriver.eval.metrics import evaluate, first_episode_mask
 from codriver.keys import INFO, NEXT
 
@@ -93,8 +94,11 @@ class Situations:
         """[B] int64: the participant index of every slot."""
         return torch.repeat_interleave(torch.arange(len(self.counts)), torch.tensor(self.counts))
 
-    def env(self, **overrides) -> EnvBase:
-        return make_env("tor", batch_size=self.total, seed=self.env_seed, **{**dict(self.env_overrides), **overrides})
+    def env(self, batch_size: int | None = None, **overrides) -> EnvBase:
+        """The TOR env of the situations: every slot (default), or ``batch_size`` slots for
+        ``drive_situations(..., slots=...)``."""
+        batch_size = self.total if batch_size is None else batch_size
+        return make_env("tor", batch_size=batch_size, seed=self.env_seed, **{**dict(self.env_overrides), **overrides})
 
 
 def study_situations(
@@ -147,10 +151,28 @@ def participants_policy(env: EnvBase, drivers: DriverParams, situations: Situati
     return HumanGuidance(NeutralPolicy(env.action_spec_unbatched), human)
 
 
-def drive_situations(policy, situations: Situations, env: EnvBase | None = None) -> TensorDictBase:
-    """The rollout [B, T] of ``policy`` through ``situations`` (each slot's first episode is valid)."""
+def drive_situations(
+    policy, situations: Situations, env: EnvBase | None = None, slots: torch.Tensor | None = None
+) -> TensorDictBase:
+    """The rollout [B, T] of ``policy`` through ``situations`` (each slot's first episode is valid).
+
+    With ``slots`` ([B] slot indices), row b of ``env`` (``situations.env(batch_size=B)``) drives
+    situation ``slots[b]``: its random stream is that slot's (counter-based draws,
+    ``codriver.envs.rng``), so a subset of the situations replays exactly."""
     env = situations.env() if env is None else env
-    rollout, _ = evaluate(policy, env, MAX_STEPS, seed=situations.env_seed)
+    if slots is None:
+        rollout, _ = evaluate(policy, env, MAX_STEPS, seed=situations.env_seed)
+        return rollout
+    base = getattr(env, "base_env", env)
+    slots = torch.as_tensor(slots, dtype=torch.int64)
+    if slots.shape != (base.batch_size[0],) or not ((slots >= 0) & (slots < situations.total)).all():
+        raise ValueError(
+            f"drive_situations: slots must be [{base.batch_size[0]}] slot indices below {situations.total}, "
+            f"got {slots.tolist()}"
+        )
+    streams = slot_streams(situations.env_seed, situations.total, base.device)[slots.to(base.device)]
+    base.load_slot_state({"streams": streams, "episode": torch.full_like(streams, -1)})
+    rollout, _ = evaluate(policy, env, MAX_STEPS, seed=None)
     return rollout
 
 
@@ -172,6 +194,11 @@ def post_tor_frames(rollout: TensorDictBase) -> TensorDictBase:
     return rollout[valid]
 
 
+def describe_situations(situations: Situations) -> dict:
+    """JSON-ready ``situations`` (what ``codriver-eval tor-study`` reads back)."""
+    return {**asdict(situations), "env_overrides": dict(situations.env_overrides)}
+
+
 def describe_participant(drivers: DriverParams, index: int, situations: Situations) -> dict:
     """JSON-ready metadata of a participant: id, parameters, their situations' slots."""
     params = {name: float(value[index]) for name, value in drivers.to_dict().items()}
@@ -179,7 +206,7 @@ def describe_participant(drivers: DriverParams, index: int, situations: Situatio
     return {
         "participant": participant_id(index),
         "params": params,
-        "situations": {**asdict(situations), "env_overrides": dict(situations.env_overrides)},
+        "situations": describe_situations(situations),
         "slots": [slots.start, slots.stop],
     }
 
