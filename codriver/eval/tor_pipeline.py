@@ -95,16 +95,19 @@ def fold_models(runs_dir: str | Path, obs_dim: int, action_spec) -> dict[str, tu
     return models
 
 
-def replay_folds(models: dict[str, tuple], situations: Situations, human: dict) -> dict[str, torch.Tensor]:
+def replay_folds(
+    models: dict[str, tuple], situations: Situations, human: dict, *, compile: bool = False
+) -> dict[str, torch.Tensor]:
     """The TOR records [B] of every fold's model driving its held-out participant's situations (the
-    slots they drove), in one batched env of just those slots; rows of other slots stay 0."""
+    slots they drove), in one batched env of just those slots (its step compiled with ``compile``);
+    rows of other slots stay 0."""
     unknown = sorted(set(models) - set(human))
     if unknown:
         raise ValueError(f"fold runs hold out {unknown}, who are not among the participants {sorted(human)}")
     ids = sorted(models)
     slots = torch.cat([torch.as_tensor(human[pid]["slot"], dtype=torch.int64) for pid in ids])
     row_fold = torch.cat([torch.full((len(human[pid]["slot"]),), k) for k, pid in enumerate(ids)])
-    env = situations.env(batch_size=slots.numel())
+    env = situations.env(batch_size=slots.numel(), compile=compile)
     policy = FoldPolicies([models[pid][0] for pid in ids], [models[pid][1] for pid in ids], row_fold)
     replayed = tor_records(drive_situations(policy, situations, env, slots=slots))
     full = {}
@@ -266,6 +269,8 @@ class StudyArgs(SituationArgs):
     reaction_factor: float = 2.0
     checks: bool = True
     """Run the null and power checks (on the synthetic participants only)."""
+    compile: bool = False
+    """torch.compile the env steps (minutes of compilation; pays off when the drives run to the time limit)."""
 
 
 USAGE = """usage: codriver-eval tor-study <participants dir> [key=value ...]
@@ -282,6 +287,7 @@ keys:
   seed=0                   seeds the participants, their situations and the checks
   reaction_factor=2.0      the power check's take-over time factor
   checks=true              run the null and power checks (synthetic participants only)
+  compile=false            torch.compile the env steps
   participants_count=12    participants to record
   situations=[45,75]       [min, max] TOR situations per participant
   road_length_m=null       [min, max] road length of the situations (default: the TOR scenario's)
@@ -307,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     synthetic = {pid: records for pid, records in human.items() if pid not in live}
     checks = {}
     if args.checks and synthetic:
-        env = situations.env()
+        env = situations.env(compile=args.compile)
         again = participants_policy(env, drivers, situations, seed=args.seed + 1)
         checks["same_drivers_again"] = compare_all(tor_records(drive_situations(again, situations, env)), synthetic)
         slower = drivers.clone()
@@ -320,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         probe = situations.env(batch_size=1)
         obs_dim = int(probe.observation_spec[OBSERVATION].shape[-1])
         models = fold_models(args.runs, obs_dim, probe.action_spec_unbatched)
-        replayed = replay_folds(models, situations, human)
+        replayed = replay_folds(models, situations, human, compile=args.compile)
         checks["models"] = compare_all(replayed, {pid: human[pid] for pid in sorted(models)})
     if not checks:
         raise SystemExit("codriver-eval tor-study: nothing to compare: checks=false and no runs=")
