@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 
 from codriver.eval.plots import KMH_PER_MPS, save_figure
 
@@ -58,14 +59,14 @@ def driver_figure(folds: Sequence[Mapping], quantity: str, model_label: str = "m
     ids, human, model = driver_values(folds, quantity)
     _, ylabel, title = QUANTITIES[quantity]
     outlier = outliers(human)
-    figure = Figure(figsize=(max(6.0, 0.6 * len(ids) + 2.0), 4.2), layout="constrained")
+    figure = Figure(figsize=(max(6.0, 0.6 * len(ids) + 4.0), 4.2), layout="constrained")
     FigureCanvasAgg(figure)
     ax = figure.add_subplot()
     rank = np.arange(len(ids), dtype=np.float64)
     width = 0.4
     colors = [OUTLIER_COLOR if o else HUMAN_COLOR for o in outlier]
-    ax.bar(rank - width / 2, human, width, color=colors, label="human", gid="human")
-    ax.bar(rank + width / 2, model, width, color=MODEL_COLOR, label=model_label, gid="model")
+    ax.bar(rank - width / 2, human, width, color=colors, gid="human")
+    ax.bar(rank + width / 2, model, width, color=MODEL_COLOR, gid="model")
     if len(ids) >= 2:
         ax.plot(rank, np.polyval(np.polyfit(rank, human, 1), rank), color=OUTLIER_COLOR, lw=1, label="trend, all")
     if outlier.any() and (~outlier).sum() >= 2:
@@ -76,7 +77,11 @@ def driver_figure(folds: Sequence[Mapping], quantity: str, model_label: str = "m
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(fontsize="small")
+    handles = [Patch(color=HUMAN_COLOR, label="human")]
+    if outlier.any():
+        handles.append(Patch(color=OUTLIER_COLOR, label=f"human, > {OUTLIER_SD:g} SD from the mean"))
+    handles += [Patch(color=MODEL_COLOR, label=model_label), *ax.lines]
+    ax.legend(handles=handles, fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     return figure
 
 
