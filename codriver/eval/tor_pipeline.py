@@ -271,6 +271,9 @@ class StudyArgs(SituationArgs):
     """Run the null and power checks (on the synthetic participants only)."""
     compile: bool = False
     """torch.compile the env steps (minutes of compilation; pays off when the drives run to the time limit)."""
+    threads: Optional[int] = 1
+    """torch threads; one by default: the replay's small matrix products ran about 40x slower per call
+    with two threads on a loaded 2-core machine. null: torch's default."""
 
 
 USAGE = """usage: codriver-eval tor-study <participants dir> [key=value ...]
@@ -288,6 +291,7 @@ keys:
   reaction_factor=2.0      the power check's take-over time factor
   checks=true              run the null and power checks (synthetic participants only)
   compile=false            torch.compile the env steps
+  threads=1                torch threads (null: torch's default)
   participants_count=12    participants to record
   situations=[45,75]       [min, max] TOR situations per participant
   road_length_m=null       [min, max] road length of the situations (default: the TOR scenario's)
@@ -305,6 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         usage=USAGE,
         example="codriver-eval tor-study tor_study/participants runs=multirun/2026-12-17/03-00-00",
     )
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     directory, out = Path(args.participants), Path(args.out)
     drivers = study_participants(args.participants_count, seed=args.seed)
     if not directory.is_dir() or not any(is_participant(p) for p in directory.iterdir()):

@@ -73,6 +73,7 @@ def test_study_command_records_participants_and_runs_the_checks(tmp_path, capsys
         "participants_count=3",
         "situations=[3,3]",
         "road_length_m=[80,120]",
+        "threads=null",  # leave this process' torch threads alone
     ]
     assert main(argv) == 0
     assert sorted(p.name for p in participants.iterdir()) == ["P01", "P02", "P03"]
