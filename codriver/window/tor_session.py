@@ -217,8 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         usage=__doc__ + "\n" + TorDriveArgs.__doc__,
         example=EXAMPLE,
     )
-    torch.set_num_threads(1)
     session = study_session(args)
+    torch.set_num_threads(1)
     try:
         records = session.run()
     finally:
