@@ -150,14 +150,13 @@ class TorStudySession:
 class TorDriveArgs(SituationArgs):
     """``codriver-drive tor-study`` keys: ``participant`` the id (P01 ... P<participants_count>), whose
     situations are driven; ``record`` the study's directory (the session goes to ``<record>/<id>``);
-    ``human`` keyboard, wheel or gamepad; ``first`` the first of their situations to drive (0-based);
-    ``count`` how many (0: all); ``pause_s`` the reading before each car sets off; ``reading`` a text file for
+    ``human`` keyboard, wheel or gamepad; ``count`` how many of their situations (0: all, the
+    protocol; fewer for a practice run); ``pause_s`` the reading before each car sets off; ``reading`` a text file for
     the reading task (default: a built-in text); ``sound`` the alert tone."""
 
     participant: str = "P01"
     record: str = "tor_study/people"
     human: str = "keyboard"
-    first: int = 0
     count: int = 0
     pause_s: float = 3.0
     reading: Optional[str] = None
@@ -174,9 +173,9 @@ def study_session(args: TorDriveArgs, *, control_hz: float | None = None) -> Tor
     situations = load_participants(directory)[0] if known else args.study_situations()
     index = participant_index(args.participant, len(situations.counts))
     own = list(range(*situations.slots(index).indices(situations.total)))
-    slots = own[args.first :] if args.count == 0 else own[args.first : args.first + args.count]
-    if not slots:
-        raise ValueError(f"first={args.first} count={args.count}: {args.participant} has {len(own)} situations")
+    if args.count < 0:
+        raise ValueError(f"count={args.count}: must be >= 0 (0: all of {args.participant}'s {len(own)} situations)")
+    slots = own[: args.count or None]
     env = situations.env(batch_size=1)
     reading = READING_TEXT_DEFAULT if args.reading is None else Path(args.reading).read_text()
     window = TorWindow(
