@@ -112,3 +112,54 @@ def test_fold_policies_route_each_row_to_its_folds_model():
     expected = torch.stack([fold_1[0], obs[1, :2], fold_1[2], fold_1[3]])
     torch.testing.assert_close(action, expected)
     assert sorted(seen) == [(1.0, 1), (10.0, 3)]
+
+
+@pytest.mark.slow
+def test_a_trained_fold_replays_its_participants_situations(tmp_path):
+    """One +experiment=tor_study fold (a seconds-long run) trained on P01 and P03, replayed on P02's
+    situations: same roads and TOR positions as P02 drove, and the study's tables for that fold only."""
+    import os
+    import subprocess
+    import sys
+
+    import torch
+
+    from codriver.collectors.humans.tor_population import (
+        record_study_participants,
+        study_participants,
+        study_situations,
+    )
+    from codriver.eval.evaluate import main
+    from codriver.eval.tor_pipeline import fold_models, load_participants, replay_folds
+
+    participants, runs, out = tmp_path / "participants", tmp_path / "runs", tmp_path / "results"
+    situations = study_situations(3, 0, (2, 2), road_length_m=[80.0, 120.0], max_time_s=6.0)
+    record_study_participants(participants, study_participants(3, seed=0), situations, seed=0)
+    fold = [
+        "+experiment=tor_study",
+        "scale=smoke",
+        f"algo.demonstrations.path={participants}",
+        "algo.demonstrations.held_out=P02",
+        *("torch_threads=1", "logger=none", "eval.episodes=1", "eval.max_steps=20", "total_frames=64"),
+        *("collector.num_envs=4", "collector.steps_per_env=16", "algo.minibatch_size=32"),
+        *("network.actor=[16]", "network.critic=[16]", f"hydra.sweep.dir={runs}", "hydra.sweep.subdir=P02"),
+    ]
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    subprocess.run([sys.executable, "-m", "codriver.train", "-m", *fold], check=True, env=env, timeout=600)
+
+    loaded, human, live = load_participants(participants)
+    assert loaded == situations and not live
+    probe = situations.env(batch_size=1)
+    models = fold_models(runs, int(probe.observation_spec["observation"].shape[-1]), probe.action_spec_unbatched)
+    assert sorted(models) == ["P02"]
+    replayed = replay_folds(models, situations, human)
+    slots = torch.as_tensor(human["P02"]["slot"])
+    assert slots.tolist() == [2, 3]
+    assert torch.equal(replayed["road_id"][slots], torch.as_tensor(human["P02"]["road_id"]))
+    torch.testing.assert_close(replayed["tor_position"][slots], torch.tensor(human["P02"]["tor_position"]).float())
+    assert (replayed["tor_position"][:2] == 0).all()  # P01's slots: no fold, not replayed
+
+    assert main(["tor-study", str(participants), f"runs={runs}", f"out={out}", "checks=false", "threads=null"]) == 0
+    study = json.loads((out / "study.json").read_text())
+    assert list(study) == ["models"] and [f["participant"] for f in study["models"]["folds"]] == ["P02"]
+    assert (out / "figure_5_8_models.png").is_file()
