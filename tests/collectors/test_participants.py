@@ -116,6 +116,25 @@ def test_control_returns_after_release_steps_without_trigger():
     assert j.squeeze(-1).tolist() == [True, True, True, False, False]  # released on the 3rd clear step
 
 
+def test_an_intervention_ends_after_max_intervention_s_and_the_situation_stays_with_the_agent():
+    human = ParticipantPopulation(
+        StepExpert(),
+        extra_triggers=[danger_trigger],
+        **NO_RULES,
+        step_s=STEP_S,
+        num_participants=1,
+        ranges=fixed(),
+        release_steps=2,
+        max_intervention_s=3 * STEP_S,
+        action_spec=SPEC,
+    )
+    danger = torch.tensor([1, 1, 1, 1, 1, 1, 0, 1, 1], dtype=torch.bool).unsqueeze(-1)
+    j, _ = run(human, danger)
+    # three steps held, handed back while the trigger still fires, taken again once it cleared and fired
+    assert j.squeeze(-1).tolist() == [True, True, True, False, False, False, False, True, True]
+    assert int(human.interventions_started()) == 2
+
+
 def test_a_missed_situation_stays_missed_until_the_trigger_clears():
     human = ParticipantPopulation(
         StepExpert(),

@@ -13,7 +13,8 @@ by exactly k steps. The intervention rule: a perceived trigger (``DeviationTrigg
 agent's mean action, ``TimeToCollisionTrigger``, ...) starts an intervention unless the
 participant misses the situation (then it stays missed until the trigger clears) or the episode's
 budget of interventions is spent; control returns to the agent after ``release_steps`` perceived
-steps without trigger. Fatigue grows with the episodes of the session: noise and miss probability
+steps without trigger, or once an intervention has lasted ``max_intervention_s`` (the participant
+hands the car back and leaves that situation to the agent until its trigger clears). Fatigue grows with the episodes of the session: noise and miss probability
 scale by (1 + fatigue_per_episode x episodes completed).
 """
 
@@ -116,6 +117,7 @@ class ParticipantPopulation(HumanSource):
         ttc_limit_s: a ``TimeToCollisionTrigger`` (risk rule); None: no risk rule.
         extra_triggers: further rules; the participant is called when any rule fires.
         release_steps: perceived steps without trigger after which control returns to the agent.
+        max_intervention_s: longest intervention, s (None: as long as the trigger fires).
         budget_interventions: at most this many interventions started per episode (None: no cap).
         steer_index: the action column that holds steering (noise, bias and wrong guidance act on it).
         action_spec: unbatched Bounded spec the human's action is clipped to ([-1, 1] when None).
@@ -135,6 +137,7 @@ class ParticipantPopulation(HumanSource):
         num_participants: int = 40,
         ranges: ParticipantRanges = ParticipantRanges(),
         release_steps: int = 5,
+        max_intervention_s: float | None = None,
         budget_interventions: int | None = None,
         steer_index: int = 0,
         action_spec=None,
@@ -156,6 +159,8 @@ class ParticipantPopulation(HumanSource):
             raise ValueError(f"ParticipantPopulation: step_s must be > 0, got {step_s}")
         if release_steps < 1:
             raise ValueError(f"ParticipantPopulation: release_steps must be >= 1, got {release_steps}")
+        if max_intervention_s is not None and not max_intervention_s > 0.0:
+            raise ValueError(f"ParticipantPopulation: max_intervention_s must be > 0, got {max_intervention_s}")
         if budget_interventions is not None and budget_interventions < 0:
             raise ValueError(f"ParticipantPopulation: budget_interventions must be >= 0, got {budget_interventions}")
         self.expert = expert
@@ -163,6 +168,9 @@ class ParticipantPopulation(HumanSource):
         self.step_s = step_s
         self.ranges = ranges
         self.release_steps = release_steps
+        self.max_intervention_steps = (
+            None if max_intervention_s is None else max(1, math.floor(max_intervention_s / step_s + 0.5))
+        )
         self.budget_interventions = budget_interventions
         self.steer_index = steer_index
         self.action_spec = action_spec
@@ -190,6 +198,7 @@ class ParticipantPopulation(HumanSource):
             "missed": zeros(torch.bool),  # this situation went unnoticed; cleared when the trigger clears
             "wrong": zeros(torch.bool),  # this intervention's guidance is mirrored
             "clear_steps": zeros(torch.int64),
+            "held_steps": zeros(torch.int64),  # of the current intervention
             "interventions": zeros(torch.int64),  # started this episode
             "episodes_done": zeros(torch.int64),  # of the session (fatigue)
         }
@@ -198,7 +207,7 @@ class ParticipantPopulation(HumanSource):
         state = self._state
         ended = mask & (state["elapsed_steps"] > 0)
         state["episodes_done"] = state["episodes_done"] + ended
-        for name in ("elapsed_steps", "clear_steps", "interventions"):
+        for name in ("elapsed_steps", "clear_steps", "held_steps", "interventions"):
             state[name] = torch.where(mask, 0, state[name])
         for name in ("intervening", "missed", "wrong"):
             state[name] = state[name] & ~mask
@@ -229,12 +238,18 @@ class ParticipantPopulation(HumanSource):
         intervening = state["intervening"]
         clear_steps = torch.where(seen_fired, 0, state["clear_steps"] + 1)
         intervening = intervening & (clear_steps < self.release_steps)
+        held_steps = torch.where(intervening, state["held_steps"], 0)
+        if self.max_intervention_steps is not None:
+            handed_back = intervening & (held_steps >= self.max_intervention_steps)
+            intervening = intervening & ~handed_back
+            missed = missed | (handed_back & seen_fired)
         wants = seen_fired & ~intervening & ~missed
         misses = wants & (draws[0] < (self.traits.miss_prob * fatigue).clamp(max=1.0))
         starts = wants & ~misses & self._within_budget(state["interventions"])
         wrong = torch.where(starts, draws[1] < self.traits.wrong_share, state["wrong"])
         intervening = intervening | starts
         clear_steps = torch.where(starts, 0, clear_steps)
+        held_steps = torch.where(starts, 0, held_steps) + intervening
 
         state.update(
             elapsed_steps=elapsed + 1,
@@ -242,6 +257,7 @@ class ParticipantPopulation(HumanSource):
             missed=missed | misses,
             wrong=wrong & intervening,
             clear_steps=clear_steps,
+            held_steps=held_steps,
             interventions=state["interventions"] + starts,
         )
         return self._human_action(seen_action, wrong, fatigue), intervening.unsqueeze(-1)
