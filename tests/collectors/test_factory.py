@@ -61,3 +61,15 @@ def test_exploration_noise_only_when_exploring_and_clipped():
     assert noisy.std() > 0.3 and noisy.abs().max() <= 1.0
     policy[-1].step(100)
     assert float(policy[-1].sigma) == pytest.approx(0.1)
+
+
+def test_exploration_sigma_anneals_linearly_per_frame_in_one_step():
+    spec = Bounded(-1.0, 1.0, shape=(2,))
+    actor = TensorDictModule(lambda obs: obs[..., :2], ["observation"], ["action"])
+    noise = exploration_policy(actor, spec, sigma_init=0.5, sigma_end=0.05, annealing_frames=1000)[-1]
+    noise.step(100)  # 0.5 - 100 x 0.45 / 1000
+    assert float(noise.sigma) == pytest.approx(0.455, abs=1e-6)
+    noise.step(0)
+    assert float(noise.sigma) == pytest.approx(0.455, abs=1e-6)
+    noise.step(10_000)  # past the annealing frames: held at sigma_end
+    assert float(noise.sigma) == pytest.approx(0.05, abs=1e-7)
