@@ -44,20 +44,26 @@ threads on a shared 2-core machine slowed both sides several-fold and unevenly).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import tempfile
 import time
-from dataclasses import asdict, dataclass, field
 
 import torch
-from hydra import compose, initialize_config_module
-from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from codriver.bench.interleave import Slice, interleave, median_ratio, side_summary
-from codriver.config import register
+from codriver.bench.loop import (
+    COLLECTOR_FRAMES,
+    CallTimer,
+    SB3LoopSide,
+    SideResult,
+    TrainerSide,
+    add_common_arguments,
+    base_report,
+    compose_train,
+    positive,
+    print_parts,
+    ratio,
+    run_sides,
+    write_json,
+)
 from codriver.networks import ACTIVATIONS
 
 
@@ -77,27 +83,21 @@ def train_config(
     ``minibatch_size`` None keeps ``algo.minibatch_size`` unless one batch is smaller, then takes a
     quarter of the batch (four minibatches per epoch).
     """
-    register()
-    base = [
-        f"collector.num_envs={num_envs}",
-        f"collector.steps_per_env={steps}",
-        f"total_frames={frames}",
-        f"env.compile={compile_env}",
-        f"device={device}",
-        "logger=none",
-        "progress.enabled=false",
-    ]
-    if epochs is not None:
-        base.append(f"algo.epochs={epochs}")
-    with initialize_config_module("codriver.conf", version_base="1.3"):
-        cfg = compose("train", overrides=base + list(overrides))
-        if cfg.algo.family != "on_policy":
-            raise ValueError(f"codriver-bench ppo benchmarks PPO; algo={cfg.algo.name} is {cfg.algo.family}")
-        batch = num_envs * steps
-        if minibatch_size is None and cfg.algo.minibatch_size > batch:
-            minibatch_size = max(batch // 4, 1)
-        if minibatch_size is not None:
-            cfg = compose("train", overrides=base + list(overrides) + [f"algo.minibatch_size={minibatch_size}"])
+    overrides = ([] if epochs is None else [f"algo.epochs={epochs}"]) + list(overrides)
+
+    def composed(extra: list[str]) -> DictConfig:
+        return compose_train(
+            num_envs, steps, frames=frames, compile_env=compile_env, device=device, overrides=overrides + extra
+        )
+
+    cfg = composed([])
+    if cfg.algo.family != "on_policy":
+        raise ValueError(f"codriver-bench ppo benchmarks PPO; algo={cfg.algo.name} is {cfg.algo.family}")
+    batch = num_envs * steps
+    if minibatch_size is None and cfg.algo.minibatch_size > batch:
+        minibatch_size = max(batch // 4, 1)
+    if minibatch_size is not None:
+        cfg = composed([f"algo.minibatch_size={minibatch_size}"])
     if batch % cfg.algo.minibatch_size:
         raise ValueError(
             f"algo.minibatch_size={cfg.algo.minibatch_size} must divide the batch of "
@@ -138,206 +138,78 @@ def sb3_ppo_kwargs(cfg: DictConfig) -> dict:
     }
 
 
-class CallTimer:
-    """Wall seconds spent in ``obj.<name>(...)`` (wrapped on the instance) since the last ``take()``."""
-
-    def __init__(self, obj, name: str):
-        self.seconds = 0.0
-        inner = getattr(obj, name)
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.seconds += time.perf_counter() - t0
-
-        setattr(obj, name, timed)
-
-    def take(self) -> float:
-        seconds, self.seconds = self.seconds, 0.0
-        return seconds
+PARTS = ("torch_env", "env_adapter", "policy_and_collection", "update", "gae", "optimizer_step", "total")
 
 
-@dataclass
-class SideResult:
-    """Per timed iteration: seconds of collection (with its env share) and of the update, and the
-    seconds of GAE and of the optimiser steps wherever the side spends them."""
-
-    frames_per_iteration: int
-    collect_s: list[float] = field(default_factory=list)
-    env_s: list[float] = field(default_factory=list)
-    torch_env_s: list[float] = field(default_factory=list)
-    update_s: list[float] = field(default_factory=list)
-    gae_s: list[float] = field(default_factory=list)
-    optimizer_s: list[float] = field(default_factory=list)
-    setup_s: float = 0.0
-    warmup_s: float = 0.0
-
-    def add(
-        self, collect_s: float, env_s: float, torch_env_s: float, update_s: float, gae_s: float, optimizer_s: float
-    ) -> None:
-        self.collect_s.append(collect_s)
-        self.env_s.append(env_s)
-        self.torch_env_s.append(torch_env_s)
-        self.update_s.append(update_s)
-        self.gae_s.append(gae_s)
-        self.optimizer_s.append(optimizer_s)
-
-    def breakdown_ms(self) -> dict[str, float]:
-        """Mean milliseconds per iteration of each part (``gae`` and ``optimizer_step`` lie inside
-        ``update`` for codriver; SB3's GAE lies inside ``policy_and_collection``)."""
-        n = len(self.collect_s)
-        env, torch_env = sum(self.env_s) / n, sum(self.torch_env_s) / n
-        collect, update = sum(self.collect_s) / n, sum(self.update_s) / n
-        return {
-            "torch_env": 1e3 * torch_env,
-            "env_adapter": 1e3 * (env - torch_env),
-            "policy_and_collection": 1e3 * (collect - env),
-            "update": 1e3 * update,
-            "total": 1e3 * (collect + update),
-            "gae": 1e3 * sum(self.gae_s) / n,
-            "optimizer_step": 1e3 * sum(self.optimizer_s) / n,
-        }
-
-    def summary(self, slices: list[Slice], side: str) -> dict:
-        interleaved = side_summary(slices, side)
-        return {
-            "fps": interleaved["median_rate"],
-            "ms_per_iteration": {k: round(v, 1) for k, v in self.breakdown_ms().items()},
-            "foreign_cores": interleaved["median_foreign_cores"],
-            "slices": interleaved,
-            **asdict(self),
-        }
+def breakdown_ms(result: SideResult) -> dict[str, float]:
+    """Mean milliseconds per iteration of each part (``gae`` and ``optimizer_step`` lie inside
+    ``update`` for codriver; SB3's GAE lies inside ``policy_and_collection``)."""
+    s = result.mean_s()
+    return {
+        "torch_env": 1e3 * s["torch_env"],
+        "env_adapter": 1e3 * (s["env"] - s["torch_env"]),
+        "policy_and_collection": 1e3 * (s["collect"] - s["env"]),
+        "update": 1e3 * s["update"],
+        "total": 1e3 * (s["collect"] + s["update"]),
+        "gae": 1e3 * s["gae"],
+        "optimizer_step": 1e3 * s["optimizer"],
+    }
 
 
-class _Side:
-    """One side of the benchmark: ``__call__`` runs one iteration, records it in ``result`` and
-    returns its frames."""
-
-    result: SideResult
-
-    def warmup(self) -> None:
-        """One untimed iteration (collector construction, compilation, allocator warm-up)."""
-        t0 = time.perf_counter()
-        self()
-        for name in ("collect_s", "env_s", "torch_env_s", "update_s", "gae_s", "optimizer_s"):
-            getattr(self.result, name).pop()
-        self.result.warmup_s += time.perf_counter() - t0
-
-
-class CodriverSide(_Side):
+class CodriverSide(TrainerSide):
     """codriver's on-policy loop, one iteration per call: ``Trainer.batches()`` and ``Trainer.update``
     (as ``Trainer.run``, without its evaluations and checkpoints)."""
 
     def __init__(self, cfg: DictConfig, run_dir: str):
-        from codriver.training import trainer_class
-
-        t0 = time.perf_counter()
-        self.trainer = trainer_class(cfg.algo.family)(cfg, run_dir)
-        self.env_timer = CallTimer(self.trainer.env, "step_and_maybe_reset")
+        super().__init__(cfg, run_dir)
         self.gae_timer = CallTimer(self.trainer.loss, "estimate_advantage")
         self.optimizer_timer = CallTimer(self.trainer.optimizer, "step")
-        self.batches = self.trainer.batches()
-        self.result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
 
     def __call__(self) -> int:
         t0 = time.perf_counter()
-        batch = next(self.batches)
+        batch = self.collect()
         t_batch = time.perf_counter()
         self.trainer.update(batch)
         self.trainer.episode_stats(batch)
         t_done = time.perf_counter()
         env_s = self.env_timer.take()
         self.result.add(
-            t_batch - t0, env_s, env_s, t_done - t_batch, self.gae_timer.take(), self.optimizer_timer.take()
+            collect=t_batch - t0,
+            env=env_s,
+            torch_env=env_s,
+            update=t_done - t_batch,
+            gae=self.gae_timer.take(),
+            optimizer=self.optimizer_timer.take(),
         )
         return self.result.frames_per_iteration
 
-    def close(self) -> None:
-        self.batches.close()
 
-
-class SB3Side(_Side):
-    """SB3 ``PPO`` on the same env through ``DrivingVectorEnv`` and ``SB3VecEnv``, one rollout and
-    one ``train()`` per call (``learn(n_steps x B, reset_num_timesteps=False)``)."""
+class SB3Side(SB3LoopSide):
+    """SB3 ``PPO`` on the same env, one rollout and one ``train()`` per call."""
 
     def __init__(self, cfg: DictConfig):
         from stable_baselines3 import PPO
-        from stable_baselines3.common.callbacks import BaseCallback
-        from stable_baselines3.common.logger import Logger
-        from stable_baselines3.common.vec_env import VecMonitor
 
-        from codriver.envs.gym import DrivingVectorEnv
-        from codriver.envs.sb3 import SB3VecEnv
-
-        t0 = time.perf_counter()
-        env = instantiate(cfg.env)
-        self.torch_env_timer = CallTimer(env, "step_and_maybe_reset")
-        adapter = SB3VecEnv(DrivingVectorEnv(env))
-        self.adapter_timer = CallTimer(adapter, "step_wait")
-        self.model = PPO(
-            "MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0, **sb3_ppo_kwargs(cfg)
-        )
-        self.model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a folder in the temp dir
+        super().__init__(cfg, PPO, sb3_ppo_kwargs(cfg))
         self.gae_timer = CallTimer(self.model.rollout_buffer, "compute_returns_and_advantage")
         self.optimizer_timer = CallTimer(self.model.policy.optimizer, "step")
-        self.result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
-        self.marks: list[float] = []
-        marks = self.marks
-
-        class Marks(BaseCallback):
-            def _on_rollout_start(self) -> None:
-                marks[:] = [time.perf_counter()]
-
-            def _on_rollout_end(self) -> None:
-                marks.append(time.perf_counter())
-
-            def _on_step(self) -> bool:
-                return True
-
-        self.callback = Marks()
 
     def __call__(self) -> int:
-        frames = self.result.frames_per_iteration
-        t0 = time.perf_counter()
-        self.model.learn(total_timesteps=frames, callback=self.callback, reset_num_timesteps=False)
-        t_end = time.perf_counter()
-        start, end = self.marks
-        gae_s = self.gae_timer.take()  # at the rollout's end, before _on_rollout_end
+        collect_s, update_s = self.learn_iteration()
         self.result.add(
-            end - t0,
-            self.adapter_timer.take(),
-            self.torch_env_timer.take(),
-            t_end - end,
-            gae_s,
-            self.optimizer_timer.take(),
+            collect=collect_s,
+            env=self.adapter_timer.take(),
+            torch_env=self.torch_env_timer.take(),
+            update=update_s,
+            gae=self.gae_timer.take(),  # at the rollout's end, before _on_rollout_end
+            optimizer=self.optimizer_timer.take(),
         )
-        return frames
-
-    def close(self) -> None:
-        self.model.env.close()
+        return self.result.frames_per_iteration
 
 
 def run_ppo_bench(args) -> dict:
     torch.set_num_threads(args.threads)
-    import stable_baselines3
-
-    report: dict = {
-        "torch": torch.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "python": platform.python_version(),
-        "nproc": os.cpu_count(),
-        "threads": args.threads,
-        "device": args.device,
-        "compile": args.compile,
-        "steps_per_env": args.steps,
-        "rounds": args.rounds,
-        "slice_s": args.slice_s,
-        "warmup": args.warmup,
-        "overrides": args.overrides,
-        "cases": {},
-    }
+    report = base_report(args)
     for num_envs in args.num_envs:
         cfg = train_config(
             num_envs,
@@ -349,17 +221,13 @@ def run_ppo_bench(args) -> dict:
             epochs=args.epochs,
             overrides=args.overrides,
         )
-        with tempfile.TemporaryDirectory() as run_dir:
-            sides = {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)}
-            try:
-                for side in sides.values():
-                    for _ in range(args.warmup):
-                        side.warmup()
-                slices = interleave(sides, args.rounds, args.slice_s)
-            finally:
-                for side in sides.values():
-                    side.close()
-        summaries = {name: side.result.summary(slices, name) for name, side in sides.items()}
+        sides, slices = run_sides(
+            lambda run_dir, cfg=cfg: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
+            args.warmup,
+            args.rounds,
+            args.slice_s,
+        )
+        summaries = {name: side.result.summary(slices, name, breakdown_ms(side.result)) for name, side in sides.items()}
         for name in sides:
             print(_line(name, num_envs, summaries[name], sides[name].result), flush=True)
         report["cases"][str(num_envs)] = {
@@ -373,19 +241,14 @@ def run_ppo_bench(args) -> dict:
                 "activation": cfg.network.activation,
             },
             **summaries,
-            "ratio": round(median_ratio(slices, "codriver", "sb3"), 2),
+            "ratio": ratio(slices),
         }
     print_table(report)
     return report
 
 
-COLLECTOR_FRAMES = 10**12
-"""``total_frames`` of the benchmarked config: the interleaved rounds, not the collector, end the run
-(it enters only the learning-rate decay, which then stays near ``algo.lr``)."""
-
-
 def _line(side: str, num_envs: int, summary: dict, r: SideResult) -> str:
-    ms = r.breakdown_ms()
+    ms = breakdown_ms(r)
     return (
         f"B={num_envs:>5} {side:>8}: {summary['fps']:>9.0f} frames/s (median slice); per iteration "
         f"{ms['total']:.0f} ms = env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection "
@@ -406,17 +269,9 @@ def print_table(report: dict) -> None:
             f"{case['num_envs']:>5} {report['steps_per_env']:>3} {case['minibatch_size']:>9} {case['epochs']:>6} | "
             f"{case['codriver']['fps']:>17,.0f} | {case['sb3']['fps']:>12,.0f} | {case['ratio']:>6.2f}"
         )
-    parts = ("torch_env", "env_adapter", "policy_and_collection", "update", "gae", "optimizer_step", "total")
-    head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>21}" for p in parts) + " | foreign cores"
-    print("\nms per iteration\n" + head + "\n" + "-" * len(head))
-    for case in report["cases"].values():
-        for side in ("codriver", "sb3"):
-            ms = case[side]["ms_per_iteration"]
-            print(
-                f"{case['num_envs']:>5} {side:>8} | "
-                + " ".join(f"{ms[p]:>21.1f}" for p in parts)
-                + f" | {case[side]['foreign_cores']}"
-            )
+    print_parts(
+        report, ("torch_env", "env_adapter", "policy_and_collection", "update", "gae", "optimizer_step", "total")
+    )
     print(
         f"threads={report['threads']} device={report['device']} compile={report['compile']} (both sides step "
         f"the same env); ratio = median over {report['rounds']} interleaved rounds of codriver frames/s / SB3 "
@@ -424,62 +279,25 @@ def print_table(report: dict) -> None:
     )
 
 
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _num_envs(text: str) -> list[int]:
-    return [_positive(b) for b in text.split(",")]
-
-
 HELP = "PPO frames/s (collection + updates) of codriver-train vs Stable-Baselines3 PPO on the same env"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``codriver-bench ppo`` (also used by ``codriver.bench``'s dispatcher)."""
-    parser.add_argument("--num-envs", type=_num_envs, default=[256], help="B, comma-separated for several cases")
-    parser.add_argument("--steps", type=_positive, default=32, help="T: steps per env per rollout")
-    parser.add_argument("--rounds", type=_positive, default=5, help="interleaved rounds (one slice per side each)")
-    parser.add_argument(
-        "--slice-s", type=float, default=2.0, help="seconds per slice (at least one iteration per slice)"
-    )
-    parser.add_argument("--warmup", type=_non_negative, default=1, help="untimed iterations first")
+    add_common_arguments(parser, num_envs=256, steps=32)
     parser.add_argument(
         "--minibatch-size",
-        type=_positive,
+        type=positive,
         default=None,
         help="default: algo.minibatch_size, or B x T / 4 if a batch is smaller",
     )
-    parser.add_argument("--epochs", type=_positive, default=None, help="default: algo.epochs")
-    parser.add_argument("--threads", type=_positive, default=2, help="torch CPU threads, both sides")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument(
-        "--compile",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="torch.compile the env's step (both sides step the same env)",
-    )
-    parser.add_argument("--json", default=None, help="also write every figure to this JSON file")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml, e.g. network=lane_change")
+    parser.add_argument("--epochs", type=positive, default=None, help="default: algo.epochs")
 
 
 def run(args: argparse.Namespace) -> dict:
     """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
     report = run_ppo_bench(args)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(report, f, indent=2)
-        print(f"wrote {args.json}")
+    write_json(report, args.json)
     return report
 
 
