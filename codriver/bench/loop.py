@@ -22,6 +22,7 @@ import torch
 from hydra import compose, initialize_config_module
 from hydra.utils import instantiate
 from omegaconf import DictConfig
+from torchrl.envs import EnvBase
 
 from codriver.bench.interleave import Slice, interleave, median_ratio, side_summary
 from codriver.config import register
@@ -89,22 +90,28 @@ class CallTimer:
 
 @dataclass
 class SideResult:
-    """Per timed iteration, the seconds of each named part (``add``); the JSON names them ``<part>_s``."""
+    """Per timed iteration, the seconds of each named part (``add``; the JSON names them ``<part>_s``)
+    and, where a side counts them, its gradient steps (``updates``)."""
 
     frames_per_iteration: int
     seconds: dict[str, list[float]] = field(default_factory=dict)
+    updates: list[int] = field(default_factory=list)
     setup_s: float = 0.0
     warmup_s: float = 0.0
 
-    def add(self, **seconds: float) -> None:
+    def add(self, updates: int | None = None, **seconds: float) -> None:
         if self.seconds and set(seconds) != set(self.seconds):
             raise KeyError(f"parts {sorted(seconds)} differ from the recorded {sorted(self.seconds)}")
         for part, s in seconds.items():
             self.seconds.setdefault(part, []).append(s)
+        if updates is not None:
+            self.updates.append(updates)
 
     def drop_last(self) -> None:
         for values in self.seconds.values():
             values.pop()
+        if self.updates:
+            self.updates.pop()
 
     def mean_s(self) -> dict[str, float]:
         """Mean seconds per iteration of every part."""
@@ -119,6 +126,7 @@ class SideResult:
             "slices": interleaved,
             "frames_per_iteration": self.frames_per_iteration,
             **{f"{part}_s": values for part, values in self.seconds.items()},
+            **({"updates": self.updates} if self.updates else {}),
             "setup_s": self.setup_s,
             "warmup_s": self.warmup_s,
         }
@@ -171,9 +179,9 @@ class TrainerSide(Side):
 class SB3LoopSide(Side):
     """Stable-Baselines3 ``algorithm("MlpPolicy", ...)`` on ``cfg``'s env through ``DrivingVectorEnv``
     and ``SB3VecEnv`` (timers on both steps), one rollout and one ``train()`` per ``learn_iteration``
-    (``learn(B x T, reset_num_timesteps=False)``)."""
+    (``learn(B x T, reset_num_timesteps=False)``); ``kwargs_of(env)`` gives the algorithm's arguments."""
 
-    def __init__(self, cfg: DictConfig, algorithm, kwargs: dict):
+    def __init__(self, cfg: DictConfig, algorithm, kwargs_of: Callable[[EnvBase], dict]):
         from stable_baselines3.common.callbacks import BaseCallback
         from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.vec_env import VecMonitor
@@ -187,7 +195,7 @@ class SB3LoopSide(Side):
         adapter = SB3VecEnv(DrivingVectorEnv(env))
         self.adapter_timer = CallTimer(adapter, "step_wait")
         self.model = algorithm(
-            "MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0, **kwargs
+            "MlpPolicy", VecMonitor(adapter), seed=cfg.seed, device=str(env.device), verbose=0, **kwargs_of(env)
         )
         self.model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a folder in the temp dir
         self.result = SideResult(cfg.collector.num_envs * cfg.collector.steps_per_env, setup_s=time.perf_counter() - t0)
@@ -262,16 +270,16 @@ def ratio(slices: list[Slice]) -> float:
     return round(median_ratio(slices, "codriver", "sb3"), 2)
 
 
-def print_parts(report: dict, parts: tuple[str, ...], width: int = 21) -> None:
+def print_parts(report: dict, parts: tuple[str, ...]) -> None:
     """Milliseconds per iteration of ``parts`` for every case and side, with the foreign load."""
-    head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>{width}}" for p in parts) + " | foreign cores"
+    head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>7}" for p in parts) + " | foreign cores"
     print("\nms per iteration\n" + head + "\n" + "-" * len(head))
     for case in report["cases"].values():
         for side in ("codriver", "sb3"):
             ms = case[side]["ms_per_iteration"]
             print(
                 f"{case['num_envs']:>5} {side:>8} | "
-                + " ".join(f"{ms[p]:>{width}.1f}" for p in parts)
+                + " ".join(f"{ms[p]:>{max(len(p), 7)}.1f}" for p in parts)
                 + f" | {case[side]['foreign_cores']}"
             )
 

@@ -190,7 +190,7 @@ class SB3Side(SB3LoopSide):
     def __init__(self, cfg: DictConfig):
         from stable_baselines3 import PPO
 
-        super().__init__(cfg, PPO, sb3_ppo_kwargs(cfg))
+        super().__init__(cfg, PPO, lambda env: sb3_ppo_kwargs(cfg))
         self.gae_timer = CallTimer(self.model.rollout_buffer, "compute_returns_and_advantage")
         self.optimizer_timer = CallTimer(self.model.policy.optimizer, "step")
 
