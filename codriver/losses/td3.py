@@ -11,7 +11,10 @@ them are TorchRL's; this module only fixes what TorchRL leaves to the caller:
   ``loss.target_updater``: call ``loss.target_updater.step()`` after each actor update;
 - the delayed actor update as a number (``policy_update_delay``) and a predicate
   (:meth:`TD3Loss.actor_update_due`) for the training loop, which owns the schedule;
-- :meth:`TD3Loss.param_groups` for one optimiser per network.
+- :meth:`TD3Loss.param_groups` for one optimiser per network;
+- the actor loss (eq. 6) through the first critic only (TorchRL's runs every critic and keeps the
+  first), and the two critics run one after the other (``deactivate_vmap=True``: on the CPU one
+  matrix product per critic is faster than TorchRL's batched ``vmap`` product).
 
 Bootstrapping: TorchRL's TD(0) target masks the next value with ``("next", "terminated")`` only, so
 a time-limit ``truncated`` transition still bootstraps (tests/losses/test_td3.py checks it).
@@ -19,6 +22,8 @@ a time-limit ``truncated`` transition still bootstraps (tests/losses/test_td3.py
 
 from __future__ import annotations
 
+import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import TensorSpec
@@ -50,6 +55,7 @@ class TD3Loss(TorchRLTD3Loss):
         tau: Polyak coefficient of the attached ``SoftUpdate`` (``target <- (1-tau) target + tau
             online``); ``None`` attaches nothing (then attach your own updater, e.g. ``HardUpdate``).
         policy_update_delay: critic updates per actor (and target) update.
+        deactivate_vmap: run the critics in a loop rather than under ``torch.vmap`` (the same values).
         **torchrl_kwargs: the rest of TorchRL's ``TD3Loss`` arguments (``delay_actor``,
             ``delay_qvalue``, ``separate_losses``, ``reduction``, ``deactivate_vmap``,
             ``use_prioritized_weights``, ...).
@@ -79,6 +85,7 @@ class TD3Loss(TorchRLTD3Loss):
         gamma: float = 0.99,
         tau: float | None = 0.005,
         policy_update_delay: int = 2,
+        deactivate_vmap: bool = True,
         **torchrl_kwargs,
     ) -> None:
         if "gamma" in torchrl_kwargs:
@@ -100,11 +107,31 @@ class TD3Loss(TorchRLTD3Loss):
             policy_noise=policy_noise,
             noise_clip=noise_clip,
             loss_function=loss_function,
+            deactivate_vmap=deactivate_vmap,
             **torchrl_kwargs,
         )
         self.policy_update_delay = int(policy_update_delay)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.target_updater = None if tau is None else SoftUpdate(self, tau=tau)
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Hug-DRL eq. (6): ``-Q_1(s, pi(s))`` under the detached first critic, the gradient reaching
+        the actor only; metadata ``state_action_value_actor`` holds Q_1(s, pi(s))."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            policy_td = self.actor_network(tensordict.select(*self.actor_network.in_keys, strict=False))
+        q_td = policy_td.select(*self.qvalue_network.in_keys, strict=False)
+        with self._cached_detach_qvalue_network_params[0].to_module(self.qvalue_network, preserve_module_state=False):
+            q1 = self.qvalue_network(q_td).get(self.tensor_keys.state_action_value).squeeze(-1)
+        loss_actor = self._reduce_loss(-q1, tensordict=tensordict, weights=weights)
+        self._clear_weakrefs(
+            tensordict,
+            "actor_network_params",
+            "qvalue_network_params",
+            "target_actor_network_params",
+            "target_qvalue_network_params",
+        )
+        return loss_actor, {"state_action_value_actor": q1.detach()}
 
     def actor_update_due(self, num_value_updates: int) -> bool:
         """Whether the actor (and the targets) update after the ``num_value_updates``-th critic update.

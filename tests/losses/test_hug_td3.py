@@ -232,7 +232,9 @@ def _twin_losses(**hug_kwargs) -> tuple[HugTD3Loss, TorchRLTD3Loss]:
     actor = make_actor()
     critics = [make_qvalue(), make_qvalue()]
     hug = HugTD3Loss(actor, critics, action_spec=ACTION_SPEC, gamma=0.9, **hug_kwargs)
-    reference = TorchRLTD3Loss(actor, critics, action_spec=ACTION_SPEC, loss_function="l2")
+    reference = TorchRLTD3Loss(
+        actor, critics, action_spec=ACTION_SPEC, loss_function="l2", deactivate_vmap=hug.deactivate_vmap
+    )
     reference.make_value_estimator(gamma=0.9)
     SoftUpdate(reference, tau=0.005)
     reference.qvalue_network_params.data.copy_(hug.qvalue_network_params.data)

@@ -90,6 +90,25 @@ def test_target_policy_noise_is_clipped_and_action_bounded():
     assert ((target - 0.6).abs() < 1e-6).float().mean() > 0.3
 
 
+def test_actor_loss_is_minus_q1_and_never_passes_through_the_second_critic():
+    """Hug-DRL eq. (6): loss_actor = -mean Q_1(s, pi(s)); a NaN in Q_2's action weight would reach
+    the actor's gradient through any evaluation of Q_2 (0 x NaN), so Q_2 must stay out."""
+    actor = TensorDictModule(FixedLinear([[0.5]], [0.0]), [OBSERVATION], [ACTION])  # pi(s) = 0.5 s
+    q1 = ValueOperator(FixedLinear([[1.0], [1.0]], [1.0]), in_keys=[OBSERVATION, ACTION])  # Q1 = s + a + 1
+    q2 = ValueOperator(FixedLinear([[0.0], [float("nan")]], [0.0]), in_keys=[OBSERVATION, ACTION])
+    loss = TD3Loss(actor, [q1, q2], bounds=(-10.0, 10.0), gamma=0.9)
+    batch = TensorDict({OBSERVATION: torch.tensor([[0.0], [2.0]])}, [2])
+    loss_actor, meta = loss.actor_loss(batch)
+    # Q1(s, 0.5 s) = 1.5 s + 1: 1 and 4
+    torch.testing.assert_close(meta["state_action_value_actor"], torch.tensor([1.0, 4.0]))
+    torch.testing.assert_close(loss_actor, torch.tensor(-2.5))
+    loss_actor.backward()
+    weight = loss.actor_network_params.get(("module", "weight"))
+    # d(-mean Q1)/dw = -mean(dQ1/da * s) = -mean(s) = -1
+    torch.testing.assert_close(weight.grad, torch.tensor([[-1.0]]))
+    assert all(p.grad is None for p in loss.qvalue_network_params.values(True, True))
+
+
 def test_delayed_actor_updates_and_soft_target_updates():
     loss = TD3Loss(make_actor(), make_qvalue(), action_spec=ACTION_SPEC, policy_update_delay=3, tau=0.25)
     assert [n for n in range(1, 10) if loss.actor_update_due(n)] == [3, 6, 9]
