@@ -244,6 +244,46 @@ def run_sides(
     return sides, slices
 
 
+def run_cases(
+    args: argparse.Namespace,
+    config_of: Callable[[int], DictConfig],
+    sides_of: Callable[[DictConfig, str], dict[str, Side]],
+    breakdown_ms: Callable[[Side], dict[str, float]],
+    line: Callable[[str, int, dict], str],
+    case_of: Callable[[DictConfig], dict],
+    warmup_of: Callable[[DictConfig], int] | None = None,
+) -> dict:
+    """Every batch size of ``args.num_envs``: its config, its sides (warmed up for ``warmup_of(cfg)``
+    iterations, by default ``args.warmup``) in interleaved rounds, a printed ``line`` per side; the
+    report holds per case ``case_of(cfg)``, both sides' summaries and the median ratio."""
+    torch.set_num_threads(args.threads)
+    report = base_report(args)
+    for num_envs in args.num_envs:
+        cfg = config_of(num_envs)
+        warmup = args.warmup if warmup_of is None else warmup_of(cfg)
+        sides, slices = run_sides(lambda run_dir, cfg=cfg: sides_of(cfg, run_dir), warmup, args.rounds, args.slice_s)
+        summaries = {name: side.result.summary(slices, name, breakdown_ms(side)) for name, side in sides.items()}
+        for name in sides:
+            print(line(name, num_envs, summaries[name]), flush=True)
+        report["cases"][str(num_envs)] = {
+            "num_envs": num_envs,
+            "frames_per_iteration": num_envs * args.steps,
+            **case_of(cfg),
+            **summaries,
+            "ratio": ratio(slices),
+        }
+    return report
+
+
+def line_of(side: str, num_envs: int, summary: dict, parts: str) -> str:
+    """One side's printed figures: frames/s, the ``parts`` of an iteration, setup, warm-up and load."""
+    return (
+        f"B={num_envs:>5} {side:>8}: {summary['fps']:>9.0f} frames/s (median slice); per iteration "
+        f"{summary['ms_per_iteration']['total']:.0f} ms = {parts}; setup {summary['setup_s']:.1f} s, warm-up "
+        f"{summary['warmup_s']:.1f} s; foreign load {summary['foreign_cores']} cores"
+    )
+
+
 def base_report(args: argparse.Namespace) -> dict:
     """The versions, machine and options every loop benchmark's JSON starts with."""
     import stable_baselines3
@@ -270,8 +310,21 @@ def ratio(slices: list[Slice]) -> float:
     return round(median_ratio(slices, "codriver", "sb3"), 2)
 
 
-def print_parts(report: dict, parts: tuple[str, ...]) -> None:
-    """Milliseconds per iteration of ``parts`` for every case and side, with the foreign load."""
+def print_tables(report: dict, columns: dict[str, Callable[[dict], str]], parts: tuple[str, ...], note: str) -> None:
+    """The frames/s table (B, T, the bench's ``columns`` of a case, both sides' frames/s, the ratio),
+    then the milliseconds per iteration of ``parts`` for every case and side with the foreign load."""
+    columns = {
+        "B": lambda case: str(case["num_envs"]),
+        "T": lambda case: str(report["steps_per_env"]),
+        **columns,
+        "codriver frames/s": lambda case: f"{case['codriver']['fps']:,.0f}",
+        "SB3 frames/s": lambda case: f"{case['sb3']['fps']:,.0f}",
+        "ratio": lambda case: f"{case['ratio']:.2f}",
+    }
+    head = " | ".join(columns)
+    print("\n" + head + "\n" + "-" * len(head))
+    for case in report["cases"].values():
+        print(" | ".join(f"{cell(case):>{len(name)}}" for name, cell in columns.items()))
     head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>7}" for p in parts) + " | foreign cores"
     print("\nms per iteration\n" + head + "\n" + "-" * len(head))
     for case in report["cases"].values():
@@ -282,6 +335,11 @@ def print_parts(report: dict, parts: tuple[str, ...]) -> None:
                 + " ".join(f"{ms[p]:>{max(len(p), 7)}.1f}" for p in parts)
                 + f" | {case[side]['foreign_cores']}"
             )
+    print(
+        f"threads={report['threads']} device={report['device']} compile={report['compile']} (both sides step "
+        f"the same env{note}); ratio = median over {report['rounds']} interleaved rounds of codriver frames/s / "
+        "SB3 frames/s"
+    )
 
 
 def positive(text: str) -> int:
@@ -328,3 +386,10 @@ def write_json(report: dict, path: str | None) -> None:
         with open(path, "w") as f:
             json.dump(report, f, indent=2)
         print(f"wrote {path}")
+
+
+def cli(prog: str, description: str, add_arguments, run, argv=None) -> None:
+    """A benchmark's own command line (``python -m codriver.bench.<name>``)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_arguments(parser)
+    run(parser.parse_args(argv))

@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import torch
 from omegaconf import DictConfig
 
 from codriver.bench.loop import (
@@ -56,12 +55,12 @@ from codriver.bench.loop import (
     SideResult,
     TrainerSide,
     add_common_arguments,
-    base_report,
+    cli,
     compose_train,
+    line_of,
     positive,
-    print_parts,
-    ratio,
-    run_sides,
+    print_tables,
+    run_cases,
     write_json,
 )
 from codriver.networks import ACTIVATIONS
@@ -207,11 +206,11 @@ class SB3Side(SB3LoopSide):
         return self.result.frames_per_iteration
 
 
-def run_ppo_bench(args) -> dict:
-    torch.set_num_threads(args.threads)
-    report = base_report(args)
-    for num_envs in args.num_envs:
-        cfg = train_config(
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
+
+    def config_of(num_envs: int) -> DictConfig:
+        return train_config(
             num_envs,
             args.steps,
             COLLECTOR_FRAMES,
@@ -221,62 +220,42 @@ def run_ppo_bench(args) -> dict:
             epochs=args.epochs,
             overrides=args.overrides,
         )
-        sides, slices = run_sides(
-            lambda run_dir, cfg=cfg: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
-            args.warmup,
-            args.rounds,
-            args.slice_s,
-        )
-        summaries = {name: side.result.summary(slices, name, breakdown_ms(side.result)) for name, side in sides.items()}
-        for name in sides:
-            print(_line(name, num_envs, summaries[name], sides[name].result), flush=True)
-        report["cases"][str(num_envs)] = {
-            "num_envs": num_envs,
-            "frames_per_iteration": num_envs * args.steps,
+
+    def case_of(cfg: DictConfig) -> dict:
+        net = cfg.network
+        return {
             "minibatch_size": cfg.algo.minibatch_size,
             "epochs": cfg.algo.epochs,
-            "network": {
-                "actor": list(cfg.network.actor),
-                "critic": list(cfg.network.critic),
-                "activation": cfg.network.activation,
-            },
-            **summaries,
-            "ratio": ratio(slices),
+            "network": {"actor": list(net.actor), "critic": list(net.critic), "activation": net.activation},
         }
+
+    report = run_cases(
+        args,
+        config_of,
+        lambda cfg, run_dir: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
+        lambda side: breakdown_ms(side.result),
+        _line,
+        case_of,
+    )
     print_table(report)
+    write_json(report, args.json)
     return report
 
 
-def _line(side: str, num_envs: int, summary: dict, r: SideResult) -> str:
-    ms = breakdown_ms(r)
-    return (
-        f"B={num_envs:>5} {side:>8}: {summary['fps']:>9.0f} frames/s (median slice); per iteration "
-        f"{ms['total']:.0f} ms = env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection "
-        f"{ms['policy_and_collection']:.0f} + update {ms['update']:.0f} (GAE {ms['gae']:.0f}, optimiser "
-        f"{ms['optimizer_step']:.0f}); setup {r.setup_s:.1f} s, warm-up {r.warmup_s:.1f} s; "
-        f"foreign load {summary['foreign_cores']} cores"
+def _line(side: str, num_envs: int, summary: dict) -> str:
+    ms = summary["ms_per_iteration"]
+    return line_of(
+        side,
+        num_envs,
+        summary,
+        f"env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection {ms['policy_and_collection']:.0f} + "
+        f"update {ms['update']:.0f} (GAE {ms['gae']:.0f}, optimiser {ms['optimizer_step']:.0f})",
     )
 
 
 def print_table(report: dict) -> None:
-    head = (
-        f"{'B':>5} {'T':>3} {'minibatch':>9} {'epochs':>6} | {'codriver frames/s':>17} | {'SB3 frames/s':>12} "
-        f"| {'ratio':>6}"
-    )
-    print("\n" + head + "\n" + "-" * len(head))
-    for case in report["cases"].values():
-        print(
-            f"{case['num_envs']:>5} {report['steps_per_env']:>3} {case['minibatch_size']:>9} {case['epochs']:>6} | "
-            f"{case['codriver']['fps']:>17,.0f} | {case['sb3']['fps']:>12,.0f} | {case['ratio']:>6.2f}"
-        )
-    print_parts(
-        report, ("torch_env", "env_adapter", "policy_and_collection", "update", "gae", "optimizer_step", "total")
-    )
-    print(
-        f"threads={report['threads']} device={report['device']} compile={report['compile']} (both sides step "
-        f"the same env); ratio = median over {report['rounds']} interleaved rounds of codriver frames/s / SB3 "
-        f"frames/s"
-    )
+    columns = {"minibatch": lambda case: str(case["minibatch_size"]), "epochs": lambda case: str(case["epochs"])}
+    print_tables(report, columns, PARTS, "")
 
 
 HELP = "PPO frames/s (collection + updates) of codriver-train vs Stable-Baselines3 PPO on the same env"
@@ -294,17 +273,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--epochs", type=positive, default=None, help="default: algo.epochs")
 
 
-def run(args: argparse.Namespace) -> dict:
-    """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
-    report = run_ppo_bench(args)
-    write_json(report, args.json)
-    return report
-
-
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="codriver-bench ppo", description=HELP)
-    add_arguments(parser)
-    run(parser.parse_args(argv))
+    cli("codriver-bench ppo", HELP, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

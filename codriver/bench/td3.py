@@ -64,11 +64,11 @@ from codriver.bench.loop import (
     SideResult,
     TrainerSide,
     add_common_arguments,
-    base_report,
+    cli,
     compose_train,
-    print_parts,
-    ratio,
-    run_sides,
+    line_of,
+    print_tables,
+    run_cases,
     write_json,
 )
 from codriver.networks import ACTIVATIONS
@@ -258,76 +258,62 @@ class SB3Side(SB3LoopSide):
         return self.result.frames_per_iteration
 
 
-def run_td3_bench(args) -> dict:
-    torch.set_num_threads(args.threads)
-    report = base_report(args)
-    for num_envs in args.num_envs:
-        cfg = train_config(num_envs, args.steps, compile_env=args.compile, device=args.device, overrides=args.overrides)
-        sides, slices = run_sides(
-            lambda run_dir, cfg=cfg: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
-            random_iterations(cfg) + args.warmup,
-            args.rounds,
-            args.slice_s,
-        )
-        summaries = {
-            name: side.result.summary(slices, name, breakdown_ms(side.result, side.replay_add_in_update))
-            for name, side in sides.items()
-        }
-        for name in sides:
-            print(_line(name, num_envs, summaries[name], sides[name].result), flush=True)
-        algo, frames = cfg.algo, num_envs * args.steps
-        report["cases"][str(num_envs)] = {
-            "num_envs": num_envs,
-            "frames_per_iteration": frames,
+def run(args: argparse.Namespace) -> dict:
+    """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
+
+    def case_of(cfg: DictConfig) -> dict:
+        algo, net = cfg.algo, cfg.network
+        return {
             "algo": algo.name,
             "batch_size": algo.batch_size,
             "updates_per_batch": algo.updates_per_batch,
-            "update_to_data": algo.updates_per_batch / frames,
+            "update_to_data": algo.updates_per_batch / (cfg.collector.num_envs * cfg.collector.steps_per_env),
             "init_random_frames": algo.init_random_frames,
             "random_iterations": random_iterations(cfg),
             "network": {
-                "shared": list(cfg.network.shared),
-                "actor": list(cfg.network.actor),
-                "critic": list(cfg.network.critic),
-                "activation": cfg.network.activation,
+                "shared": list(net.shared),
+                "actor": list(net.actor),
+                "critic": list(net.critic),
+                "activation": net.activation,
             },
-            **summaries,
-            "ratio": ratio(slices),
         }
+
+    report = run_cases(
+        args,
+        lambda num_envs: train_config(
+            num_envs, args.steps, compile_env=args.compile, device=args.device, overrides=args.overrides
+        ),
+        lambda cfg, run_dir: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
+        lambda side: breakdown_ms(side.result, side.replay_add_in_update),
+        _line,
+        case_of,
+        warmup_of=lambda cfg: random_iterations(cfg) + args.warmup,
+    )
     print_table(report)
+    write_json(report, args.json)
     return report
 
 
-def _line(side: str, num_envs: int, summary: dict, r: SideResult) -> str:
+def _line(side: str, num_envs: int, summary: dict) -> str:
     ms = summary["ms_per_iteration"]
-    return (
-        f"B={num_envs:>5} {side:>8}: {summary['fps']:>9.0f} frames/s (median slice); per iteration "
-        f"{ms['total']:.0f} ms = env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection "
-        f"{ms['policy_and_collection']:.0f} + replay add {ms['replay_add']:.0f} + gradient steps "
-        f"{ms['gradient_steps']:.0f} (sample {ms['replay_sample']:.0f}, backward {ms['backward']:.0f}, optimiser "
-        f"{ms['optimizer_step']:.0f}, targets {ms['target_update']:.0f}); setup {r.setup_s:.1f} s, warm-up "
-        f"{r.warmup_s:.1f} s; foreign load {summary['foreign_cores']} cores"
+    return line_of(
+        side,
+        num_envs,
+        summary,
+        f"env {ms['torch_env'] + ms['env_adapter']:.0f} + policy/collection {ms['policy_and_collection']:.0f} + "
+        f"replay add {ms['replay_add']:.0f} + gradient steps {ms['gradient_steps']:.0f} (sample "
+        f"{ms['replay_sample']:.0f}, backward {ms['backward']:.0f}, optimiser {ms['optimizer_step']:.0f}, targets "
+        f"{ms['target_update']:.0f})",
     )
 
 
 def print_table(report: dict) -> None:
-    head = (
-        f"{'B':>5} {'T':>3} {'batch':>5} {'updates':>7} {'UTD':>7} | {'codriver frames/s':>17} | "
-        f"{'SB3 frames/s':>12} | {'ratio':>6}"
-    )
-    print("\n" + head + "\n" + "-" * len(head))
-    for case in report["cases"].values():
-        print(
-            f"{case['num_envs']:>5} {report['steps_per_env']:>3} {case['batch_size']:>5} "
-            f"{case['updates_per_batch']:>7} {case['update_to_data']:>7.4f} | {case['codriver']['fps']:>17,.0f} | "
-            f"{case['sb3']['fps']:>12,.0f} | {case['ratio']:>6.2f}"
-        )
-    print_parts(report, PARTS)
-    print(
-        f"threads={report['threads']} device={report['device']} compile={report['compile']} (both sides step "
-        f"the same env, at the same update-to-data ratio); ratio = median over {report['rounds']} interleaved "
-        f"rounds of codriver frames/s / SB3 frames/s"
-    )
+    columns = {
+        "batch": lambda case: str(case["batch_size"]),
+        "updates": lambda case: str(case["updates_per_batch"]),
+        "UTD": lambda case: f"{case['update_to_data']:.4f}",
+    }
+    print_tables(report, columns, PARTS, ", at the same update-to-data ratio")
 
 
 HELP = "TD3 frames/s (collection + updates) of codriver-train vs Stable-Baselines3 TD3 on the same env, same UTD"
@@ -338,17 +324,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, num_envs=64, steps=16)
 
 
-def run(args: argparse.Namespace) -> dict:
-    """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
-    report = run_td3_bench(args)
-    write_json(report, args.json)
-    return report
-
-
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="codriver-bench td3", description=HELP)
-    add_arguments(parser)
-    run(parser.parse_args(argv))
+    cli("codriver-bench td3", HELP, add_arguments, run, argv)
 
 
 if __name__ == "__main__":
