@@ -27,13 +27,15 @@ off-policy algorithm without a human (``collector.num_envs`` = B, ``collector.st
 
 Differences that remain: SB3's TD3 has one learning rate for actor and critics (the benchmark
 refuses ``algo.lr_actor`` != ``algo.lr_critic``) and no gradient clipping (it refuses
-``algo.max_grad_norm``); SB3 adds the exploration noise in its [-1, 1] action scale, codriver in
-the env's action box (the same for the race and overtake boxes, [-1, 1]^2); SB3 initialises its
-layers with PyTorch's defaults, codriver orthogonally (no cost per iteration); codriver
-normalises observations with a frozen ``ObservationNorm`` (SB3 gets raw observations); SB3 draws
-each update's minibatch from its NumPy buffer at the update, codriver draws all of a batch's
-minibatches from its torch buffer in one call. SB3's buffer splits ``buffer_size`` over the B
-slots; both sample uniformly with replacement and bootstrap through time limits.
+``algo.max_grad_norm``); codriver's Adam is the fused kernel, SB3's PyTorch's default; SB3 adds the
+exploration noise in its [-1, 1] action scale, codriver in the env's action box (the same for the
+race and overtake boxes, [-1, 1]^2); SB3 initialises its layers with PyTorch's defaults, codriver
+orthogonally (no cost per iteration); codriver normalises observations with a frozen
+``ObservationNorm`` (SB3 gets raw observations); SB3 draws each update's minibatch from its NumPy
+buffer at the update, codriver all of a batch's minibatches from its torch buffer in one call, and
+SB3's buffer splits ``buffer_size`` over the B slots. Both sample uniformly with replacement,
+bootstrap through time limits, train the actor on the first critic only and run the two critics
+one after the other.
 
 Each side first collects its ``init_random_frames`` (and at least ``batch_size`` frames) untimed,
 then runs ``--warmup`` untimed training iterations; then ``--rounds`` rounds each run both sides
