@@ -321,10 +321,12 @@ def print_tables(report: dict, columns: dict[str, Callable[[dict], str]], parts:
         "SB3 frames/s": lambda case: f"{case['sb3']['fps']:,.0f}",
         "ratio": lambda case: f"{case['ratio']:.2f}",
     }
-    head = " | ".join(columns)
+    rows = [[cell(case) for cell in columns.values()] for case in report["cases"].values()]
+    widths = [max(len(name), *(len(row[i]) for row in rows)) for i, name in enumerate(columns)]
+    head = " | ".join(f"{name:>{w}}" for name, w in zip(columns, widths))
     print("\n" + head + "\n" + "-" * len(head))
-    for case in report["cases"].values():
-        print(" | ".join(f"{cell(case):>{len(name)}}" for name, cell in columns.items()))
+    for row in rows:
+        print(" | ".join(f"{cell:>{w}}" for cell, w in zip(row, widths)))
     head = f"{'B':>5} {'side':>8} | " + " ".join(f"{p:>7}" for p in parts) + " | foreign cores"
     print("\nms per iteration\n" + head + "\n" + "-" * len(head))
     for case in report["cases"].values():
