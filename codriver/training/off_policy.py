@@ -156,7 +156,7 @@ class OffPolicyTrainer(Trainer):
         frames = batch.numel()
         if self.penalty is not None:
             self.penalty(batch)
-        self.buffer.extend(batch.reshape(-1))
+        self.buffer.extend(self.replay_rows(batch))
         self.noise.step(frames)
         if isinstance(self.loss, HugTD3Loss):  # l of eq. (9): training episodes completed so far
             self.loss.set_learning_episode(int(self.loss.learning_episode) + int(batch.get((NEXT, DONE)).sum()))
@@ -176,6 +176,11 @@ class OffPolicyTrainer(Trainer):
             self.gradient_step(sample)
         metrics.update(self._drain_sums())
         return metrics
+
+    def replay_rows(self, batch: TensorDictBase) -> TensorDictBase:
+        """The rows of ``batch`` the replay buffer keeps: the entries the loss reads (``loss.in_keys``),
+        flat; the collector's other entries (infos, reward terms, counters) would only slow sampling."""
+        return batch.select(*self.loss.in_keys).reshape(-1)
 
     def minibatches(self) -> TensorDictBase:
         """This batch's ``updates_per_batch`` replay minibatches ``[U, batch_size]``, drawn in one

@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch
 from hydra import compose, initialize_config_module
 from omegaconf import open_dict
+from tensordict.utils import unravel_key
 
 from codriver.config import register
 from codriver.keys import DONE, EPISODE, NEXT, OBSERVATION, TERMINATED
@@ -69,3 +70,17 @@ def test_one_sample_call_gives_every_update_its_own_replay_minibatch(tmp_path):
     assert int(index.min()) >= 0 and int(index.max()) < len(trainer.buffer) == 8 * n
     stored = trainer.buffer.storage[index.reshape(-1)]
     torch.testing.assert_close(minibatches.get(OBSERVATION).reshape(20, -1), stored.get(OBSERVATION))
+
+
+def test_replay_buffer_keeps_only_what_the_loss_reads(tmp_path):
+    for algo, overrides in (("td3", ()), ("hug_td3", ("human=simulated",))):
+        trainer = _trainer(tmp_path / algo, algo, *overrides)
+        n = trainer.env.batch_size[0]
+        batch = _batch(trainer, torch.zeros(n, 8, dtype=torch.bool), 0)
+        assert ("next", "info", "time") in batch.keys(True, True)  # the collector's infos are in the batch
+        trainer.update(batch)
+        stored = trainer.buffer.storage[torch.arange(len(trainer.buffer))]
+        assert len(trainer.buffer) == 8 * n
+        kept = set(stored.keys(True, True)) - {"index"}  # the buffer's own row index
+        assert kept == {unravel_key(k) for k in trainer.loss.in_keys}, algo
+        torch.testing.assert_close(stored.get(OBSERVATION), batch.get(OBSERVATION).reshape(8 * n, -1))
