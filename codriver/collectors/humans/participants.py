@@ -14,8 +14,8 @@ agent's mean action, ``TimeToCollisionTrigger``, ...) starts an intervention unl
 participant misses the situation (then it stays missed until the trigger clears) or the episode's
 budget of interventions is spent; control returns to the agent after ``release_steps`` perceived
 steps without trigger, or once an intervention has lasted ``max_intervention_s`` (the participant
-hands the car back and leaves that situation to the agent until its trigger clears). Fatigue grows with the episodes of the session: noise and miss probability
-scale by (1 + fatigue_per_episode x episodes completed).
+hands the car back and leaves that situation to the agent until its trigger clears). Fatigue grows
+with the episodes of the session: noise and miss probability scale by (1 + fatigue_per_episode x episodes completed).
 """
 
 from __future__ import annotations
