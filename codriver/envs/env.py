@@ -2,7 +2,8 @@
 
 Wiring only: specs, action checks, per-slot seeding and episode counters, masked resets, and
 packing the scenario's ``StepResult`` into TensorDicts. With ``compile_step=True`` the pure
-functions (step, observe, reset rows) are wrapped by ``torch.compile`` (fullgraph); TorchRL's
+functions (step, observe as ``Scenario.compiled_observe`` splits it and, where the scenario's
+``compile_reset`` says so, reset rows) are wrapped by ``torch.compile`` (fullgraph); TorchRL's
 bookkeeping stays outside.
 
 Random numbers are counter-based (``rng.slot_uniform``): slot i of an env seeded s draws from
@@ -12,6 +13,8 @@ s, s + 1, ..., s + B - 1, and a reset draws the same road and start whatever els
 
 from __future__ import annotations
 
+import functools
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
@@ -19,18 +22,8 @@ from torchrl.envs import EnvBase
 
 from codriver.envs.rng import slot_streams
 from codriver.envs.scenarios import Scenario
+from codriver.envs.sensors import LIDAR_INDUCTOR_OPTIONS
 from codriver.keys import ACTION, DONE, EPISODE, INFO, OBSERVATION, REWARD, REWARD_TERMS, TERMINATED, TRUNCATED
-
-SENSOR_INDUCTOR_OPTIONS = {
-    "realize_reads_threshold": 100,
-    "realize_opcount_threshold": 1000,
-    "realize_acc_reads_threshold": 100,
-}
-"""For the observation only: Inductor's default heuristics write the lidar's [B, rays, segments]
-intermediates (sign-normalised numerators, |denominator|) to memory because several expressions
-read them; recomputing them inside one fused loop made the compiled lidar about 5x faster
-(111 -> 21 ms at B=4096, 1 thread). On the whole step the same options made compiling the
-dynamics' unrolled substeps take minutes, hence the separate observation function."""
 
 
 def _guard_filter(entries) -> list[bool]:
@@ -39,7 +32,7 @@ def _guard_filter(entries) -> list[bool]:
     return ["_TENSORCLASS_MEMO" not in entry.name for entry in entries]
 
 
-def _compile(fn, *, dynamic: bool | None, options: dict | None = None):
+def _compile(fn, options: dict | None = None, *, dynamic: bool | None):
     options = {**(options or {}), "guard_filter_fn": _guard_filter}
     return torch.compile(fn, fullgraph=True, dynamic=dynamic, options=options)
 
@@ -71,7 +64,8 @@ class DrivingEnv(EnvBase):
         scenario: a ``Scenario`` (``codriver.envs.scenarios``; see ``make_env``).
         batch_size: B.
         seed: slot i draws from stream ``seed + i``.
-        compile_step: ``torch.compile`` the scenario's step and reset functions.
+        compile_step: ``torch.compile`` the scenario's step and observation functions, and its reset
+            where ``scenario.compile_reset``.
     """
 
     def __init__(self, scenario: Scenario, *, batch_size: int, seed: int = 0, compile_step: bool = False):
@@ -117,8 +111,9 @@ class DrivingEnv(EnvBase):
         self._step_fn, self._observe_fn, self._reset_fn = scenario.step, scenario.observe, self._reset_rows
         if compile_step:
             self._step_fn = _compile(scenario.step, dynamic=False)
-            self._observe_fn = _compile(scenario.observe, dynamic=False, options=SENSOR_INDUCTOR_OPTIONS)
-            self._reset_fn = _compile_rows(self._reset_rows, options=SENSOR_INDUCTOR_OPTIONS)
+            self._observe_fn = scenario.compiled_observe(functools.partial(_compile, dynamic=False))
+            if scenario.compile_reset:
+                self._reset_fn = _compile_rows(self._reset_rows, options=LIDAR_INDUCTOR_OPTIONS)
         self._drive, self._task, obs, info = self._reset_rows(self._streams, self._episode)
         self._obs, self._info = obs, info
 

@@ -37,6 +37,18 @@ VEHICLE_STATE_NAMES = (
 """Columns of ``vehicle_state_features``."""
 TOR_STATE_NAMES = ("tor_issued", "time_since_tor")
 TOR_TIME_SCALE_S = 10.0
+LIDAR_INDUCTOR_OPTIONS = {
+    "realize_reads_threshold": 100,
+    "realize_opcount_threshold": 1000,
+    "realize_acc_reads_threshold": 100,
+}
+"""``torch.compile`` options for functions around ``lidar_ranges``: Inductor's default heuristics
+write the lidar's [B, rays, segments] intermediates (sign-normalised numerators, |denominator|) to
+memory because several expressions read them; recomputing them inside one fused loop made the
+compiled lidar about 5x faster (111 -> 21 ms at B=4096, 1 thread). Elsewhere they can cost
+minutes of compiling: on the dynamics' unrolled substeps, and on the traffic's box lidar
+(``scenarios.sensing.box_lidar``), whose lowering did not finish in 4 minutes against 40 s with
+the defaults."""
 
 
 def window_vertices(

@@ -66,6 +66,32 @@ def test_nan_action_names_the_slots(scenario):
         env.step(td.set("action", action))
 
 
+def _rollout(env, actions):
+    """Step through ``actions`` [T, B, A] with step_and_maybe_reset; returns stacked outputs."""
+    td, out = env.reset(), []
+    for action in actions:
+        step, td = env.step_and_maybe_reset(td.set("action", action))
+        out.append(step)
+    return torch.stack(out, 1)
+
+
+@pytest.mark.slow
+def test_compiled_lane_change_matches_eager_through_resets():
+    """compile=True compiles the traffic step and the observation (two graphs, ``compiled_observe``);
+    the reset stays eager (``compile_reset``). 14 steps of 10-step episodes: every slot resets."""
+    kw = dict(batch_size=3, seed=5, max_time_s=0.5, **SMALL)
+    eager_env = make_env("lane_change", **kw)
+    low, high = eager_env.action_spec.space.low, eager_env.action_spec.space.high
+    actions = low + (high - low) * torch.rand(14, *low.shape, generator=torch.Generator().manual_seed(0))
+    eager = _rollout(eager_env, actions)
+    compiled = _rollout(make_env("lane_change", compile=True, **kw), actions)
+    assert eager["next", "truncated"].sum() >= 3
+    for key in ("observation", "reward", ("info", "gap_ahead")):
+        torch.testing.assert_close(compiled["next", key], eager["next", key], rtol=1e-4, atol=1e-4)
+    for key in ("done", ("info", "outcome"), ("info", "lane"), "episode"):
+        assert torch.equal(compiled["next", key], eager["next", key]), key
+
+
 def _traffic(env):
     return env.task_state.traffic
 

@@ -26,7 +26,14 @@ from codriver.envs.dynamics import step_vehicle
 from codriver.envs.frenet import arc_length_delta, frenet_project, point_at_s
 from codriver.envs.rng import slot_uniform
 from codriver.envs.roads import HELDOUT_SEED_OFFSET, RoadBank, make_road_bank
-from codriver.envs.sensors import edge_segments, lidar_ranges, ray_angles_rad, vehicle_state_features, window_vertices
+from codriver.envs.sensors import (
+    LIDAR_INDUCTOR_OPTIONS,
+    edge_segments,
+    lidar_ranges,
+    ray_angles_rad,
+    vehicle_state_features,
+    window_vertices,
+)
 from codriver.envs.vehicle import VehicleParams, VehicleState
 
 DRAW_ROAD, DRAW_START, DRAW_TOR, DRAW_SPEED = 0, 1, 2, 3
@@ -94,6 +101,8 @@ class Scenario:
     """Named config overrides (``codriver.envs.presets``); "train" is every entry point's default."""
     eval_overrides: dict = {}
     """Config overrides of the evaluation episodes of a run trained on any preset."""
+    compile_reset = True
+    """Whether ``DrivingEnv(compile_step=True)`` compiles ``reset`` too (step and observe always are)."""
 
     def __init__(self, cfg: ScenarioConfig, bank: RoadBank, params: VehicleParams):
         self.cfg, self.bank, self.params = cfg, bank, params
@@ -145,6 +154,12 @@ class Scenario:
     def step(self, drive: DriveState, task, raw_action: torch.Tensor):
         """One control step from an action [B, A]: ``(drive, task, StepResult)``."""
         raise NotImplementedError
+
+    def compiled_observe(self, compile_fn):
+        """``observe`` as ``DrivingEnv(compile_step=True)`` runs it, from ``compile_fn(fn, options)``
+        (``torch.compile`` of ``fn`` with these Inductor options): one graph with the lidar's options
+        (``sensors.LIDAR_INDUCTOR_OPTIONS``)."""
+        return compile_fn(self.observe, LIDAR_INDUCTOR_OPTIONS)
 
     # -- layout ---------------------------------------------------------------------------------
     def observation_layout(self) -> dict[str, slice]:

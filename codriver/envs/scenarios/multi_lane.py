@@ -35,7 +35,7 @@ from codriver.envs.roads import HELDOUT_SEED_OFFSET, RoadBank
 from codriver.envs.scenarios.base import DriveState, Scenario, StepResult
 from codriver.envs.scenarios.sensing import KINEMATICS_FEATURES, box_lidar, lane_gaps, nearest_vehicles_features
 from codriver.envs.scenarios.tor import OUTCOMES as TOR_OUTCOMES
-from codriver.envs.sensors import VEHICLE_STATE_NAMES
+from codriver.envs.sensors import LIDAR_INDUCTOR_OPTIONS, VEHICLE_STATE_NAMES
 from codriver.envs.traffic.collision import ego_collides
 from codriver.envs.traffic.lanes import lane_center_d_m
 from codriver.envs.traffic.state import TrafficState
@@ -77,6 +77,10 @@ class MultiLaneScenario(Scenario):
     """
 
     cfg: MultiLaneConfig
+    compile_reset = False
+    """The traffic's reset (``spawn_traffic``: cell shuffles, K vehicles per slot) stays eager: Inductor
+    did not finish compiling it in 28 minutes; it runs once per episode, the step and observation
+    every control step."""
 
     @classmethod
     def road_bank(cls, cfg: MultiLaneConfig, device) -> RoadBank:
@@ -211,6 +215,20 @@ class MultiLaneScenario(Scenario):
         )
 
     def observe(self, drive: DriveState, task: LaneTaskState) -> torch.Tensor:
+        return self.observe_from_edges(drive, task, self.lidar(drive) if self.cfg.lidar_rays else None)
+
+    def compiled_observe(self, compile_fn):
+        """Two graphs: the road-edge lidar with the lidar's Inductor options, then the rest with
+        Inductor's defaults (with the lidar's options the box lidar's lowering ran for minutes)."""
+        rest = compile_fn(self.observe_from_edges, None)
+        if not self.cfg.lidar_rays:
+            return lambda drive, task: rest(drive, task, None)
+        edges = compile_fn(self.lidar, LIDAR_INDUCTOR_OPTIONS)
+        return lambda drive, task: rest(drive, task, edges(drive))
+
+    def observe_from_edges(self, drive: DriveState, task: LaneTaskState, edge_ranges_m) -> torch.Tensor:
+        """``observe`` given the lidar's ranges to the road edges [B, R] (m; ``Scenario.lidar``),
+        None without a lidar."""
         cfg, car, traffic = self.cfg, drive.vehicle, task.traffic
         x, y, yaw = traffic_world_pose(self.bank, drive.road_idx, traffic)
         parts = []
@@ -229,7 +247,7 @@ class MultiLaneScenario(Scenario):
                 self.ray_sin,
                 cfg.lidar_range_m,
             )
-            parts.append(torch.minimum(self.lidar(drive), hits) / cfg.lidar_scale_m)
+            parts.append(torch.minimum(edge_ranges_m, hits) / cfg.lidar_scale_m)
         vx, vy = traffic_world_velocity(traffic, yaw)
         near = nearest_vehicles_features(
             car.x_m,
