@@ -142,8 +142,9 @@ class DrivingEnv(EnvBase):
         """One control step of the scenario's pure functions (compiled where the env was built with
         ``compile_step``), outside TorchRL's step path and without touching this env's state:
         ``(drive, task, observation)`` after ``action`` [B, A]."""
-        drive, task, _ = self._step_fn(drive, task, action)
-        return drive, task, self._observe_fn(drive, task)
+        with torch.no_grad():  # the graphs ``_step`` runs (grad mode is a guard of torch.compile)
+            drive, task, _ = self._step_fn(drive, task, action)
+            return drive, task, self._observe_fn(drive, task)
 
     def slot_state(self) -> dict[str, torch.Tensor]:
         """Copies of the per-slot random streams and episode counters: with them restored

@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from torch._dynamo.utils import counters
 from torchrl.envs.utils import check_env_specs
 
 from codriver.envs import make_env
@@ -232,7 +233,11 @@ def test_compiled_env_matches_eager_through_resets():
     """compile=True wraps step, observation and reset rows in torch.compile(fullgraph=True)."""
     actions = fixed_actions(12, 8, 2)
     eager = run(make_env("race", preset=None, batch_size=8, **SHORT), actions)
-    compiled = run(make_env("race", preset=None, batch_size=8, compile=True, **SHORT), actions)
+    env = make_env("race", preset=None, batch_size=8, compile=True, **SHORT)
+    compiled = run(env, actions)
     assert compiled["next", "done"].sum() >= 8
     torch.testing.assert_close(compiled["next", OBSERVATION], eager["next", OBSERVATION], rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(compiled["next", "reward"], eager["next", "reward"], rtol=1e-4, atol=1e-4)
+    graphs = counters["stats"]["unique_graphs"]
+    env.pure_step(env.drive_state, env.task_state, actions[0])  # with grad enabled: the same graphs
+    assert counters["stats"]["unique_graphs"] == graphs
