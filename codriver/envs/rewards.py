@@ -156,17 +156,19 @@ LANE_CHANGE_TERMS = (
     "time",
     "lane",
     "speed",
+    "progress",
     "near_collision",
     "collision",
     "off_road",
     "finish",
 )
 LANE_CHANGE_WEIGHTS = {
-    "jerk_long": -1e-3,
-    "jerk_lat": -1e-3,
+    "jerk_long": -1e-5,
+    "jerk_lat": -1e-5,
     "time": -1.0,
     "lane": -0.1,
     "speed": -0.05,
+    "progress": 0.5,
     "near_collision": -0.5,
     "collision": -200.0,
     "off_road": -200.0,
@@ -175,10 +177,15 @@ LANE_CHANGE_WEIGHTS = {
 """Lane-change paper eqs. 6-8: comfort -alpha jx^2 - beta jy^2 (jerk_long, jerk_lat), efficiency
 w_t R_time + w_l R_lane + w_s R_speed (time: the control period in s, lane: |d - d*| in m, speed:
 |v - v_desired| in m/s), safety R_near-collision while the nearest vehicle is closer than 20 m and
--200 on a collision, leaving the road included (a collision with its edge: without it, ending the
-episode off the road costs less than the time and speed terms of driving on). The paper prints no
-weight but the -200; these are codriver's. "finish" (reaching
-the road's end) is codriver's, so that driving on pays more than waiting for the time limit."""
+-200 on a collision, leaving the road included (a collision with its edge). The paper prints no
+weight but the -200; these are codriver's. The paper's per-step terms are all costs, so the -200
+must outweigh what driving on costs over the discount horizon, or ending the episode pays:
+alpha = beta = 1e-5, since an exploring policy's steering and pedal noise makes squared jerks of
+1e3-1e4 (m/s^3)^2 a step (-10 a step at 1e-3), the expert's ~30. "progress" (m along the road,
+codriver's) pays for driving on, so that standing still, where nothing can go wrong, costs more
+than driving: 0.5 a metre, under w_s / dt = 1, so the reward still peaks at v_desired. "finish"
+(reaching the road's end) is codriver's, so that driving on pays more than waiting for the time
+limit."""
 
 
 def squared_jerk(accel_mps2: torch.Tensor, prev_accel_mps2: torch.Tensor, dt_s: float) -> torch.Tensor:

@@ -7,13 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hydra import compose, initialize_config_module
 from torchrl.envs.utils import check_env_specs
 
+from codriver.config import register
 from codriver.envs import make_env
 from codriver.envs.scenarios.multi_lane import OUTCOMES
 from codriver.envs.scenarios.overtake import LAYOUTS
 from codriver.envs.traffic.state import KIND_CONE, KIND_MOVING_OBSTACLE, KIND_ROAD_WORK, KIND_STOPPED_CAR
 
+register()
 SMALL = {"road_bank_size": 2}
 FACTS = {
     "collision": torch.bool,
@@ -152,6 +155,34 @@ def test_lane_change_reward_terms_by_hand():
     assert weights["collision"] == -200.0
     total = sum(weights[k] * terms[k] for k in weights)
     assert torch.allclose(td["reward"], total, atol=1e-4)
+
+
+def test_lane_change_progress_is_the_distance_driven_along_the_road():
+    env = _straight("lane_change", traffic={"car_count": [0, 0], "obstacle_count": [0, 0]})
+    td = env.reset()
+    progress = []
+    for _ in range(20):  # coasting straight on at the start speed: 20 m/s x 0.05 s = 1 m a step
+        td = env.step(td.set("action", torch.tensor([[0.0, 0.0, 0.0]])))["next"]
+        progress.append(td["reward_terms", "progress"].item())
+    assert progress == pytest.approx([1.0] * 20, rel=0.05)
+    assert sum(progress) == pytest.approx(td["info", "progress"].item(), rel=1e-4)
+
+
+def test_lane_change_weights_make_driving_on_worth_more_than_a_crash_or_a_stop():
+    """At v_desired in the farthest lane from the target, beside a car (every cost but jerk at
+    its largest), the reward summed over the preset's discount horizon 1 / (1 - gamma) stays above
+    the collision's -200; and standing still pays less than driving at v_desired."""
+    with initialize_config_module("codriver.conf", version_base="1.3"):
+        gamma = compose("train", overrides=["+experiment=lane_change_ppo"]).algo.gamma
+    env = make_env("lane_change", **SMALL)
+    w, cfg = env.scenario.weights, env.scenario.cfg
+    v_mps, farthest_m = cfg.desired_speed_mps, (cfg.n_lanes - 1) * cfg.lane_width_m
+    driving = w["progress"] * v_mps * cfg.dt_s + w["time"] * cfg.dt_s + w["lane"] * farthest_m + w["near_collision"]
+    assert driving / (1.0 - gamma) > w["collision"] and driving / (1.0 - gamma) > w["off_road"]
+    standing = w["time"] * cfg.dt_s + w["speed"] * v_mps
+    assert standing < w["progress"] * v_mps * cfg.dt_s + w["time"] * cfg.dt_s
+    faster = w["progress"] * (v_mps + 1.0) * cfg.dt_s + w["speed"] * 1.0  # the reward peaks at v_desired
+    assert faster < w["progress"] * v_mps * cfg.dt_s
 
 
 def test_reward_weights_come_from_the_config():

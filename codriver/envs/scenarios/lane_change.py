@@ -6,7 +6,8 @@ leaving the road.
 Reward terms (eqs. 6-8, ``rewards.LANE_CHANGE_WEIGHTS``, weights from ``reward_weights``):
 comfort ``jerk_long`` and ``jerk_lat`` (squared longitudinal and lateral jerk of the ego car,
 (m/s^3)^2); efficiency ``time`` (the control period, s), ``lane`` (|d - d*|, m, to the target
-lane's centre) and ``speed`` (|v - v_desired|, m/s, v along the road); safety ``near_collision``
+lane's centre) and ``speed`` (|v - v_desired|, m/s, v along the road), and codriver's ``progress``
+(m along the road this step); safety ``near_collision``
 (1 while D < ``near_collision_m``, D the nearer bumper gap ahead or behind in the ego lane) and
 ``collision`` and ``off_road`` (1 on the step it happens, weight -200 each: leaving the road is a
 collision with its edge); ``finish`` (1 on reaching the end).
@@ -72,6 +73,7 @@ class LaneChangeScenario(MultiLaneScenario):
             "time": torch.full_like(steer, cfg.dt_s),
             "lane": (new.d_m - target_d).abs(),
             "speed": (v_long - cfg.desired_speed_mps).abs(),
+            "progress": new.progress_m - drive.progress_m,
             "near_collision": rewards.near_collision(distance, cfg.near_collision_m),
             "collision": events["collision"].float(),
             "off_road": events["off_road"].float(),
