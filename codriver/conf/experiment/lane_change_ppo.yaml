@@ -22,3 +22,8 @@ algo:
     entropy_estimate: gaussian
 network:
   log_std_init: -1.0  # std 0.37, as network=fast
+obs_norm:
+  # Fitted on 64 random-action steps from the start, where all five nearest-vehicle rows are
+  # present and "distance" (the fraction of the road driven) is under 0.1: a std floor of 1e-3
+  # made an absent row -1000 and the road's end +55 once standardised.
+  min_scale: 0.1
