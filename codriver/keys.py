@@ -11,6 +11,9 @@ AGENT_ACTION = ("agent", "action")
 """[B, A]: what the policy proposed (exploration noise included)."""
 AGENT_MEAN_ACTION = ("agent", "mean_action")
 """[B, A]: the policy's action without exploration noise (what a simulated human judges)."""
+EXPERT_ACTION = ("expert", "action")
+"""[B, A]: a scripted expert's own action where the executed one carries DART noise
+(``ExpertPolicy(noise_std=...)``): the label of such a demonstration."""
 HUMAN_ACTION = ("human", "action")
 """[B, A]: what the human gave, same normalised space; zeros where none."""
 HUMAN_INTERVENE = ("human", "intervene")

@@ -29,8 +29,9 @@ class AdversarialTrainer(OnPolicyTrainer):
     def build(self) -> None:
         super().build()
         algo = self.cfg.algo
-        recorder = self.base_env(train=True, seed=derived_seed(self.cfg.seed, "demonstrations"))
-        demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario)
+        seed = derived_seed(self.cfg.seed, "demonstrations")
+        recorder = self.base_env(train=True, seed=seed)
+        demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario, seed=seed)
         self.demos = normalize_observations(demos, self.obs_norm, self.device)
         self.discriminator = instantiate(algo.discriminator)(
             observation_dim=self.obs_dim, action_dim=self.action_spec.shape[-1]

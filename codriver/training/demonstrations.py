@@ -4,7 +4,8 @@
 directory of such sets, one per participant (the take-over study), of which every set but the one
 whose ``driver`` is ``held_out`` is used (a leave-one-out fold); without a path, ``frames`` frames
 are recorded on the training roads by the env's expert (``source: expert``, ``scenario_expert``)
-into ``<run dir>/demonstrations``. Demonstrations hold raw observations;
+into ``<run dir>/demonstrations``, with DART noise on the executed action if ``noise_std`` > 0 (the
+label is then the expert's own action). Demonstrations hold raw observations;
 the loops see them through the run's observation normaliser, like every collected batch.
 """
 
@@ -18,21 +19,23 @@ from tensordict import TensorDict, TensorDictBase
 from codriver.collectors.demonstration_stream import is_demonstration_stream
 from codriver.collectors.demonstrations import METADATA_FILE, load_demonstrations, record_demonstrations
 from codriver.collectors.humans.experts import ExpertPolicy, scenario_expert
-from codriver.keys import ACTION, OBSERVATION
+from codriver.keys import ACTION, EXPERT_ACTION, OBSERVATION
 
 EXPERT_SOURCES = ("expert",)
 
 
-def expert_policy(env, source: str):
+def expert_policy(env, source: str, noise_std: float = 0.0, seed: int = 0):
     """The env's scripted expert as a TensorDict policy writing ``ACTION``: the scenario's own
-    (``scenario_expert``: the autopilot on race and tor, ``LaneExpert`` on the traffic scenarios)."""
+    (``scenario_expert``: the autopilot on race and tor, ``LaneExpert`` on the traffic scenarios),
+    executing its action with DART noise of ``noise_std`` (``ExpertPolicy``)."""
     if source not in EXPERT_SOURCES:
         raise ValueError(f"demonstrations.source: unknown {source!r}; choose one of {EXPERT_SOURCES}")
-    return ExpertPolicy(scenario_expert(env))
+    return ExpertPolicy(scenario_expert(env), noise_std=noise_std, action_spec=env.action_spec_unbatched, seed=seed)
 
 
-def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:
-    """[N] frames of (observation, action) from ``cfg`` (an ``algo.demonstrations`` node)."""
+def demonstration_set(cfg, env, run_dir: Path, scenario: str, seed: int = 0) -> TensorDictBase:
+    """[N] frames of (observation, action) from ``cfg`` (an ``algo.demonstrations`` node); ``seed`` seeds
+    the DART noise of a recording."""
     held_out = cfg.get("held_out")
     if cfg.path is not None and (Path(cfg.path) / METADATA_FILE).is_file():
         if held_out is not None:
@@ -47,15 +50,16 @@ def demonstration_set(cfg, env, run_dir: Path, scenario: str) -> TensorDictBase:
     else:
         demos, _ = record_demonstrations(
             env,
-            expert_policy(env, cfg.source),
+            expert_policy(env, cfg.source, cfg.noise_std, seed=seed),
             cfg.frames,
             run_dir / "demonstrations",
             {"driver": cfg.source, "scenario": scenario},
             overwrite=True,
         )
     flat = demos.reshape(-1)
+    label = EXPERT_ACTION if EXPERT_ACTION in flat.keys(True) else ACTION
     return TensorDict(
-        {OBSERVATION: flat.get(OBSERVATION).clone(), ACTION: flat.get(ACTION).clone()}, batch_size=flat.batch_size
+        {OBSERVATION: flat.get(OBSERVATION).clone(), ACTION: flat.get(label).clone()}, batch_size=flat.batch_size
     )
 
 

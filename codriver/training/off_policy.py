@@ -18,7 +18,6 @@ box (human guidance, when there is one, still applies) and no update runs.
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 from typing import Any
@@ -36,11 +35,8 @@ from codriver.eval.participant_tally import PARTICIPANTS_FILE, ParticipantTally,
 from codriver.keys import ACTION, DONE, HUMAN_INTERVENE, INFO, NEXT, REWARD
 from codriver.losses.hirl import InterventionStartPenalty, intervention_starts
 from codriver.losses.hug_td3 import HugTD3Loss
-from codriver.training.common import Trainer, derived_seed
-from codriver.training.demonstrations import demonstration_set, normalize_observations
-from codriver.training.pretrain import pretrain_actor
-
-log = logging.getLogger("codriver.train")
+from codriver.training.common import Trainer
+from codriver.training.pretrain import pre_initialise_actor
 
 
 class UniformWarmup(TensorDictModuleBase):
@@ -73,7 +69,7 @@ class OffPolicyTrainer(Trainer):
             )
         self.actor = self.network.td3_actor(self.obs_dim, self.action_spec).to(self.device)
         if algo.pretrain.enabled and self.cfg.resume is None:  # a resumed run loads its trained actor
-            self.pretrain_actor()
+            pre_initialise_actor(self)
         qvalue = self.network.qvalue(self.obs_dim, self.action_spec.shape[-1]).to(self.device)
         self.loss = instantiate(algo.loss)(
             actor_network=self.actor,
@@ -110,17 +106,6 @@ class OffPolicyTrainer(Trainer):
         penalty = algo.get("intervention_penalty")
         self.penalty = None if penalty is None else InterventionStartPenalty(penalty, carry_over=True)
         self.tally = ParticipantTally() if isinstance(self.human, ParticipantPopulation) else None
-
-    def pretrain_actor(self) -> None:
-        """Fit ``self.actor`` to ``algo.pretrain.demonstrations`` (recorded by the env's expert)."""
-        cfg = self.cfg.algo.pretrain
-        recorder = self.base_env(train=True, seed=derived_seed(self.cfg.seed, "demonstrations"))
-        demos = demonstration_set(cfg.demonstrations, recorder, self.run_dir, self.cfg.env.scenario)
-        demos = normalize_observations(demos, self.obs_norm, self.device)
-        losses = pretrain_actor(
-            self.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
-        )
-        log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
 
     def guided(self, policy):
         return HumanGuidance(policy, self.human)

@@ -6,6 +6,8 @@ schedule ``[1: 2.5, 0: 0.5] * 1e-4`` of Table A.3). Advantages are computed once
 the critic of that moment, as Stable-Baselines3 does (``PPOLoss.estimate_advantage``: the critic
 runs once per observation). An epoch is a random permutation of the flat batch cut into
 ``len // minibatch_size`` disjoint minibatches (the remainder is left out of that epoch).
+With ``algo.pretrain.enabled`` the actor is first fitted to the scenario expert's demonstrations
+(``codriver.training.pretrain.pre_initialise_actor``: the TanhNormal's negative log-likelihood).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
 from codriver.training.common import Trainer, adam
+from codriver.training.pretrain import pre_initialise_actor
 
 PPO_LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
 
@@ -50,6 +53,8 @@ class OnPolicyTrainer(Trainer):
         self.actor, self.critic = self.network.ppo_actor_critic(self.obs_dim, self.action_spec)
         self.actor.to(self.device)
         self.critic.to(self.device)
+        if algo.pretrain.enabled and self.cfg.resume is None:  # a resumed run loads its trained actor
+            pre_initialise_actor(self)
         self.loss = instantiate(algo.loss)(
             actor_network=self.actor, critic_network=self.critic, gamma=algo.gamma, lmbda=algo.gae_lambda
         )

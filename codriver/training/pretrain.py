@@ -9,14 +9,15 @@ ML-Agents' BC does (``codriver.training.bc_module.BCModule``): on the learning r
 ``strength x algo.lr`` annealed linearly over ``decay_steps`` demonstration samples, not as a loss
 weight (which Adam would all but cancel).
 
-``pretrain_actor`` is the supervised pre-initialisation of the TD3 family's deterministic actor
-before reinforcement learning starts (Hug-DRL, Experiment A: "supervised learning pre-initializes
-every single policy network"): the same ``BCLoss``, which is the squared error
-(pi(s) - a_expert)^2 for a deterministic actor.
+``pretrain_actor`` is the supervised pre-initialisation of an actor before reinforcement learning
+starts (``algo.pretrain``; Hug-DRL, Experiment A: "supervised learning pre-initializes every single
+policy network"): the same ``BCLoss``, which is the squared error (pi(s) - a_expert)^2 for the TD3
+family's deterministic actor and the negative log-likelihood for PPO's TanhNormal actor.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any, Iterator
 
 import torch
@@ -29,6 +30,8 @@ from codriver.losses.bc import BCLoss
 from codriver.training.bc_module import BCModule
 from codriver.training.common import Trainer, derived_seed
 from codriver.training.demonstrations import demonstration_set, normalize_observations
+
+log = logging.getLogger("codriver.train")
 
 
 class PretrainTrainer(Trainer):
@@ -43,8 +46,9 @@ class PretrainTrainer(Trainer):
         self.actor.to(self.device)
         loss = instantiate(algo.loss)
         self.loss = loss(actor_network=self.actor, strength=1.0, decay_steps=None)
-        recorder = self.base_env(train=True, seed=derived_seed(self.cfg.seed, "demonstrations"))
-        demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario)
+        seed = derived_seed(self.cfg.seed, "demonstrations")
+        recorder = self.base_env(train=True, seed=seed)
+        demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario, seed=seed)
         self.demos = normalize_observations(demos, self.obs_norm, self.device)
         self.bc = BCModule(
             self.loss,
@@ -107,3 +111,17 @@ def pretrain_actor(
     minibatches = replay_buffer(demos.numel(), min(batch_size, demos.numel()), device, without_replacement=True)
     minibatches.extend(demos)
     return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]
+
+
+def pre_initialise_actor(trainer: Trainer) -> None:
+    """Fit ``trainer.actor`` to ``algo.pretrain.demonstrations`` (recorded by the scenario's expert on
+    training roads unless a saved set is named), observations normalised as the trainer's."""
+    cfg = trainer.cfg.algo.pretrain
+    seed = derived_seed(trainer.cfg.seed, "demonstrations")
+    recorder = trainer.base_env(train=True, seed=seed)
+    demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
+    demos = normalize_observations(demos, trainer.obs_norm, trainer.device)
+    losses = pretrain_actor(
+        trainer.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
+    )
+    log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])

@@ -48,6 +48,34 @@ GAILRewardSchema = signature_schema(
 
 
 @dataclass
+class DemonstrationSchema:
+    """Where demonstrations come from: a saved set (``path``), a directory of participants' sets of
+    which all but ``held_out``'s are used (a leave-one-out fold), or ``frames`` recorded on the fly by
+    the env's expert (``source``) into ``<run dir>/demonstrations``."""
+
+    path: Optional[str] = None
+    held_out: Optional[str] = None
+    frames: int = 65_536
+    source: str = "expert"
+    noise_std: float = 0.0
+    """DART: std of the Gaussian noise on the recording expert's executed action (labels stay clean)."""
+
+
+@dataclass
+class ActorPretrainSchema:
+    """Supervised pre-initialisation of the actor (PPO's or the TD3 family's) before reinforcement
+    learning (Hug-DRL, Experiment A): ``epochs`` passes of squared-error BC over the demonstrations
+    (``codriver.training.pretrain.pretrain_actor``); off unless ``enabled``."""
+
+    enabled: bool = False
+    epochs: int = 20
+    batch_size: int = 256
+    lr: float = 1e-3
+    max_grad_norm: Optional[float] = 1.0
+    demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
+
+
+@dataclass
 class PPOAlgoSchema:
     """On-policy PPO: collect B x T, GAE, ``epochs`` passes of minibatches, linear lr decay.
 
@@ -66,6 +94,7 @@ class PPOAlgoSchema:
     lr: float = 2.5e-4
     lr_end: float = 0.5e-4
     max_grad_norm: float = 0.5
+    pretrain: ActorPretrainSchema = field(default_factory=ActorPretrainSchema)
     loss: PPOLossSchema = field(default_factory=PPOLossSchema)
 
 
@@ -76,32 +105,6 @@ class ExplorationSchema:
     sigma_init: float = 0.5
     sigma_end: float = 0.05
     annealing_frames: int = 1_000_000
-
-
-@dataclass
-class DemonstrationSchema:
-    """Where demonstrations come from: a saved set (``path``), a directory of participants' sets of
-    which all but ``held_out``'s are used (a leave-one-out fold), or ``frames`` recorded on the fly by
-    the env's expert (``source``) into ``<run dir>/demonstrations``."""
-
-    path: Optional[str] = None
-    held_out: Optional[str] = None
-    frames: int = 65_536
-    source: str = "expert"
-
-
-@dataclass
-class ActorPretrainSchema:
-    """Supervised pre-initialisation of the TD3 family's actor before reinforcement learning
-    (Hug-DRL, Experiment A): ``epochs`` passes of squared-error BC over the demonstrations
-    (``codriver.training.pretrain.pretrain_actor``); off unless ``enabled``."""
-
-    enabled: bool = False
-    epochs: int = 20
-    batch_size: int = 256
-    lr: float = 1e-3
-    max_grad_norm: Optional[float] = 1.0
-    demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
 
 
 @dataclass

@@ -13,7 +13,7 @@ from codriver.collectors.humans import AutopilotExpert, ExpertPolicy, scenario_e
 from codriver.config import register
 from codriver.envs import make_env
 from codriver.envs.lane_expert import LaneExpert
-from codriver.keys import ACTION
+from codriver.keys import ACTION, EXPERT_ACTION, OBSERVATION
 from codriver.training import trainer_class
 from codriver.training.common import derived_seed
 
@@ -65,3 +65,32 @@ def test_overtake_demonstrations_come_from_the_lane_expert(tmp_path):
 
     torch.testing.assert_close(demos[ACTION], replay(LaneExpert))
     assert not torch.allclose(demos[ACTION], replay(AutopilotExpert))
+
+
+def test_dart_noise_is_added_to_the_executed_action_only_and_clipped_to_the_box():
+    """DART: ACTION = clip(expert + N(0, std^2)) to the layout's box (accelerate_brake: steer in [-1, 1],
+    pedals in [0, 1]) with the policy's own generator; the label is the expert's."""
+    env = make_env("lane_change", batch_size=64, road_bank_size=2)
+    expert = scenario_expert(env)
+    policy = ExpertPolicy(expert, noise_std=0.5, action_spec=env.action_spec_unbatched, seed=3)
+    td = policy(env.reset())
+    clean = expert(td)
+    noise = torch.randn(clean.shape, generator=torch.Generator().manual_seed(3)) * 0.5
+    torch.testing.assert_close(td[EXPERT_ACTION], clean)
+    low, high = torch.tensor([-1.0, 0.0, 0.0]), torch.tensor([1.0, 1.0, 1.0])  # steer, accelerate, brake
+    torch.testing.assert_close(td[ACTION], torch.maximum(torch.minimum(clean + noise, high), low))
+    assert (td[ACTION][:, 1:] == 0.0).any(), "a std of 0.5 must clip some pedal entries at 0"
+    with pytest.raises(ValueError, match="action_spec"):
+        ExpertPolicy(expert, noise_std=0.1)
+
+
+def test_dart_demonstrations_label_the_expert_action(tmp_path):
+    trainer = _trainer(
+        ["algo=bc", "env=lane_change", "algo.demonstrations.frames=64", "algo.demonstrations.noise_std=0.2"], tmp_path
+    )
+    demos, _ = load_demonstrations(tmp_path / "demonstrations")
+    assert not torch.allclose(demos[ACTION], demos[EXPERT_ACTION])
+    loc, scale = trainer.obs_norm
+    torch.testing.assert_close(trainer.demos[ACTION], demos[EXPERT_ACTION].reshape(-1, demos[ACTION].shape[-1]))
+    raw_observation = demos[OBSERVATION].reshape(-1, loc.shape[-1])
+    torch.testing.assert_close(trainer.demos[OBSERVATION], (raw_observation - loc) / scale)

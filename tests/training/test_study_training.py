@@ -10,6 +10,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 from tensordict import TensorDict
+from torchrl.envs import ExplorationType, set_exploration_type
 
 from codriver.config import register
 from codriver.keys import DONE, HUMAN_INTERVENE, INFO, NEXT, OBSERVATION, REWARD
@@ -50,6 +51,19 @@ def test_pre_initialised_actor_imitates_the_expert_and_the_targets_start_from_it
     assert _mse_to(trainer.actor, demos) < 0.5 * _mse_to(fresh.actor, demos)
     for name, value in trainer.loss.target_actor_network_params.flatten_keys().items():
         assert torch.equal(value, trainer.loss.actor_network_params.flatten_keys()[name]), name
+
+
+def test_pre_initialised_ppo_actor_imitates_the_expert_in_its_deterministic_action(tmp_path):
+    """``algo.pretrain`` on PPO: the TanhNormal actor fitted by its negative log-likelihood; its
+    deterministic action (tanh of the location) moves toward the expert's."""
+    pretrain = ["algo.pretrain.enabled=true", "algo.pretrain.demonstrations.frames=256", "algo.pretrain.epochs=40"]
+    trainer = _trainer(tmp_path / "pre", "algo=ppo", "algo.minibatch_size=64", *pretrain)
+    fresh = _trainer(tmp_path / "fresh", "algo=ppo", "algo.minibatch_size=64")
+    demos = TensorDict.load_memmap(tmp_path / "pre" / "demonstrations" / "data").reshape(-1)
+    loc, scale = trainer.obs_norm
+    demos.set(OBSERVATION, (demos.get(OBSERVATION) - loc) / scale)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert _mse_to(trainer.actor, demos) < 0.5 * _mse_to(fresh.actor, demos)
 
 
 def test_pretrain_fits_a_linear_expert_and_rejects_no_epochs():

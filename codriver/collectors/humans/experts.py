@@ -19,7 +19,7 @@ from codriver.collectors.humans.base import Expert
 from codriver.collectors.humans.simulated import AnyTrigger, StateTrigger
 from codriver.envs.autopilot import RACE_EXPERT, AutopilotParams, AutopilotPolicy
 from codriver.envs.lane_expert import LaneExpert
-from codriver.keys import ACTION, INFO, OBSERVATION
+from codriver.keys import ACTION, EXPERT_ACTION, INFO, OBSERVATION
 
 
 class AutopilotExpert:
@@ -73,15 +73,34 @@ def scenario_expert(env) -> Expert:
 
 class ExpertPolicy(TensorDictModuleBase):
     """A scripted expert as a TensorDict policy (``env.rollout``, ``record_demonstrations``): writes
-    ``expert(td)`` into ``ACTION``."""
+    ``expert(td)`` into ``ACTION``.
 
-    def __init__(self, expert: Expert) -> None:
+    With ``noise_std`` > 0 it records as DART does (Laskey et al., "DART: Noise Injection for Robust
+    Imitation Learning", 2017): the executed ``ACTION`` is the expert's plus Gaussian noise of that std
+    in every action dimension, clipped to ``action_spec``'s box, and ``EXPERT_ACTION`` keeps the
+    expert's own action as the label. The noise drives the car into the states a cloned policy's
+    small errors lead to, and the labels show the expert's way back from them.
+    """
+
+    def __init__(self, expert: Expert, *, noise_std: float = 0.0, action_spec=None, seed: int = 0) -> None:
         super().__init__()
-        self.in_keys, self.out_keys = [OBSERVATION], [ACTION]
+        if noise_std < 0 or (noise_std > 0 and action_spec is None):
+            raise ValueError(f"ExpertPolicy: noise_std must be >= 0 and needs the action_spec; got {noise_std}")
+        self.in_keys = [OBSERVATION]
+        self.out_keys = [ACTION, EXPERT_ACTION] if noise_std > 0 else [ACTION]
         self.expert = expert
+        self.noise_std = noise_std
+        self.action_spec = action_spec
+        self.generator = torch.Generator().manual_seed(seed)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return tensordict.set(ACTION, self.expert(tensordict))
+        action = self.expert(tensordict)
+        if self.noise_std == 0:
+            return tensordict.set(ACTION, action)
+        noise = torch.randn(action.shape, generator=self.generator).to(action) * self.noise_std
+        low, high = (bound.to(action) for bound in (self.action_spec.space.low, self.action_spec.space.high))
+        tensordict.set(EXPERT_ACTION, action)
+        return tensordict.set(ACTION, torch.maximum(torch.minimum(action + noise, high), low))
 
 
 def road_edge_trigger(env, *, max_track_position: float = 0.8, max_heading_error_rad: float = 0.5) -> AnyTrigger:
