@@ -190,8 +190,8 @@ class CodriverSide(TrainerSide):
         trainer = self.trainer
         self.add_timer = CallTimer(trainer.buffer, "extend")
         self.sample_timer = CallTimer(trainer.buffer, "sample")
-        self.critic_timer = CallTimer(trainer.loss, "value_loss")
-        self.actor_timer = CallTimer(trainer.loss, "actor_loss")
+        self.critic_timer = CallTimer(trainer, "critic_loss")  # the loss forward, compiled or not
+        self.actor_timer = CallTimer(trainer, "actor_loss")
         self.target_timer = CallTimer(trainer.loss.target_updater, "step")
         self.optimizer_timers = [CallTimer(opt, "step") for opt in trainer.optim.values()]
 

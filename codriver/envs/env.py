@@ -20,21 +20,15 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from codriver.compiling import compile_function
 from codriver.envs.rng import slot_streams
 from codriver.envs.scenarios import Scenario
 from codriver.envs.sensors import LIDAR_INDUCTOR_OPTIONS
 from codriver.keys import ACTION, DONE, EPISODE, INFO, OBSERVATION, REWARD, REWARD_TERMS, TERMINATED, TRUNCATED
 
 
-def _guard_filter(entries) -> list[bool]:
-    """Keep every Dynamo guard but the one on the size of tensordict's ``is_tensorclass`` cache: any
-    new class checked anywhere in the process grows it, and each growth recompiled the step (~10 s)."""
-    return ["_TENSORCLASS_MEMO" not in entry.name for entry in entries]
-
-
 def _compile(fn, options: dict | None = None, *, dynamic: bool | None):
-    options = {**(options or {}), "guard_filter_fn": _guard_filter}
-    return torch.compile(fn, fullgraph=True, dynamic=dynamic, options=options)
+    return compile_function(fn, options, dynamic=dynamic)
 
 
 def _compile_rows(fn, options: dict | None = None):

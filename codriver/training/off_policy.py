@@ -14,6 +14,10 @@ With ``algo.pretrain.enabled`` the actor is first fitted to the scenario expert'
 
 During the first ``algo.init_random_frames`` frames the agent's action is uniform in the action
 box (human guidance, when there is one, still applies) and no update runs.
+
+With ``algo.compile_update`` the critic and actor losses run compiled (``critic_loss``, ``actor_loss``;
+``codriver.compiling``) with the critics under ``torch.vmap``: the loss's ``deactivate_vmap`` loop swaps
+entries of a global registry at every call, which makes Dynamo recompile at every call.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from torchrl.envs import ExplorationType, exploration_type
 from codriver.collectors.factory import exploration_policy, replay_buffer
 from codriver.collectors.guidance import HumanGuidance
 from codriver.collectors.humans.participants import ParticipantPopulation
+from codriver.compiling import compile_loss
 from codriver.eval.participant_tally import PARTICIPANTS_FILE, ParticipantTally, participant_rows, write_participants
 from codriver.keys import ACTION, DONE, HUMAN_INTERVENE, INFO, NEXT, REWARD
 from codriver.losses.hirl import InterventionStartPenalty, intervention_starts
@@ -82,7 +87,12 @@ class OffPolicyTrainer(Trainer):
             gamma=algo.gamma,
             tau=algo.tau,
             policy_update_delay=algo.policy_delay,
+            **({"deactivate_vmap": False} if algo.compile_update else {}),
         )
+        self.critic_loss, self.actor_loss = self.loss.value_loss, self.loss.actor_loss
+        if algo.compile_update:
+            self.critic_loss = compile_loss(self.critic_loss, fullgraph=True)
+            self.actor_loss = compile_loss(self.actor_loss, fullgraph=True)
         self.optim = self.optimizers(self.loss, {"loss_actor": algo.lr_actor, "loss_qvalue": algo.lr_critic})
         explore = exploration_policy(
             self.actor,
@@ -203,13 +213,13 @@ class OffPolicyTrainer(Trainer):
         if sample is None:
             sample = self.buffer.sample()
         sums = self._sums
-        loss_q, _ = self.loss.value_loss(sample)
+        loss_q, _ = self.critic_loss(sample)
         self._step("loss_qvalue", loss_q)
         self.value_updates += 1
         sums["loss_qvalue"] = sums.get("loss_qvalue", 0.0) + loss_q.detach()
         self._counts["loss_qvalue"] = self._counts.get("loss_qvalue", 0) + 1
         if self.loss.actor_update_due(self.value_updates):
-            loss_a, meta = self.loss.actor_loss(sample)
+            loss_a, meta = self.actor_loss(sample)
             self._step("loss_actor", loss_a)
             self.loss.target_updater.step()
             self._counts["actor"] = self._counts.get("actor", 0) + 1

@@ -6,6 +6,7 @@ schedule ``[1: 2.5, 0: 0.5] * 1e-4`` of Table A.3). Advantages are computed once
 the critic of that moment, as Stable-Baselines3 does (``PPOLoss.estimate_advantage``: the critic
 runs once per observation). An epoch is a random permutation of the flat batch cut into
 ``len // minibatch_size`` disjoint minibatches (the remainder is left out of that epoch).
+With ``algo.compile_update`` the minibatch loss runs compiled (``loss_forward``; ``codriver.compiling``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import torch
 from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
+from codriver.compiling import compile_loss
 from codriver.training.common import Trainer, adam
 
 PPO_LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
@@ -54,6 +56,8 @@ class OnPolicyTrainer(Trainer):
             actor_network=self.actor, critic_network=self.critic, gamma=algo.gamma, lmbda=algo.gae_lambda
         )
         self.optimizer = adam(self.loss.parameters(), lr=algo.lr)
+        # ClipPPOLoss branches on its clip_value buffer: a graph break, so not fullgraph
+        self.loss_forward = compile_loss(self.loss, fullgraph=False) if algo.compile_update else self.loss
         keys = self.loss.tensor_keys  # what PPOLoss reads; the rest of a batch is not copied into minibatches
         self.minibatch_keys = sorted(
             {
@@ -96,7 +100,7 @@ class OnPolicyTrainer(Trainer):
         count = 0
         for _ in range(algo.epochs):
             for index in minibatch_indices(flat.shape[0], algo.minibatch_size, flat.device):
-                out = self.loss(flat[index])
+                out = self.loss_forward(flat[index])
                 total = sum(out[k] for k in PPO_LOSS_TERMS if k in out.keys())
                 self.optimizer.zero_grad(set_to_none=True)
                 total.backward()

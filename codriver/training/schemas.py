@@ -48,7 +48,17 @@ GAILRewardSchema = signature_schema(
 
 
 @dataclass
-class PPOAlgoSchema:
+class UpdateCompileSchema:
+    """``compile_update``: ``torch.compile`` the losses' forward passes (PPO's minibatch loss; the TD3
+    family's critic and actor losses, whose critics then run under ``torch.vmap``), so their backward
+    runs AOTAutograd's compiled graph too (``codriver.compiling``). The first update compiles (tens of
+    seconds on a CPU); docs/results.md has the measured gain, which decides the default."""
+
+    compile_update: bool = False
+
+
+@dataclass
+class PPOAlgoSchema(UpdateCompileSchema):
     """On-policy PPO: collect B x T, GAE, ``epochs`` passes of minibatches, linear lr decay.
 
     Race paper Table A.3: lr decays linearly from 2.5e-4 to 0.5e-4 over training
@@ -105,7 +115,7 @@ class ActorPretrainSchema:
 
 
 @dataclass
-class TD3AlgoSchema:
+class TD3AlgoSchema(UpdateCompileSchema):
     """Off-policy TD3 family: replay buffer on the env's device, delayed actor, soft targets;
     ``init_random_frames`` of uniform actions before the first update."""
 
