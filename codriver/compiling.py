@@ -27,10 +27,17 @@ function and reads ``.grad`` of non-leaf tensors as it builds its variables): ig
 losses; TorchRL's and codriver's own warnings pass."""
 
 
+UNGUARDED = ("_TENSORCLASS_MEMO", "SUPPORTED_NODES")
+"""Globals Dynamo would guard on and codriver's compiled functions drop: the size of tensordict's
+``is_tensorclass`` cache (any new class checked anywhere in the process grows it, and each growth
+recompiled the env step, ~10 s) and the version of pytree's registry of node types (TorchRL's eager
+``deactivate_vmap`` loop pops the TensorDict types from it and puts them back at every call, which
+recompiled the compiled losses of any trainer in the same process)."""
+
+
 def guard_filter(entries) -> list[bool]:
-    """Keep every Dynamo guard but the one on the size of tensordict's ``is_tensorclass`` cache: any
-    new class checked anywhere in the process grows it, and each growth recompiled the step (~10 s)."""
-    return ["_TENSORCLASS_MEMO" not in entry.name for entry in entries]
+    """Keep every Dynamo guard but those on :data:`UNGUARDED`."""
+    return [not any(name in entry.name for name in UNGUARDED) for entry in entries]
 
 
 def compile_function(
