@@ -1,7 +1,8 @@
 """A training run with ``algo.compile_update=true`` compiles during its first iterations only: over 20
 further iterations Dynamo builds no new graph (no recompile of the PPO minibatch loss, of the TD3 critic
-and actor losses). The env stays eager here: compiling the race env's step and reset for the training
-and the evaluation batch sizes made the run 4.5 min instead of 1 min on a 2-core CPU."""
+and actor losses, and for PPO with ``env.compile=true`` of the training env's step and reset). The
+evaluation env stays eager: compiling it too, for its own batch size, made the PPO run 4.5 min instead
+of 3 min on 2 cores with an empty inductor cache (1 min with a warm one)."""
 
 from __future__ import annotations
 
@@ -23,8 +24,8 @@ def _compiled_graphs() -> int:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "td3"])
-def test_no_recompile_after_warmup(algo, tmp_path, monkeypatch):
+@pytest.mark.parametrize("algo, compile_env", [("ppo", True), ("td3", False)])
+def test_no_recompile_after_warmup(algo, compile_env, tmp_path, monkeypatch):
     warmup = WARMUP + (2 if algo == "td3" else 0)  # td3: two batches of uniform actions, no update
     with initialize_config_module("codriver.conf", version_base="1.3"):
         cfg = compose(
@@ -34,7 +35,8 @@ def test_no_recompile_after_warmup(algo, tmp_path, monkeypatch):
                 f"algo={algo}",
                 "torch_threads=1",
                 "logger=none",
-                "env.compile=false",
+                f"env.compile={compile_env}",
+                "+eval.env_overrides.compile=false",  # the evaluation env's own compile would only add minutes
                 "algo.compile_update=true",
                 f"total_frames={(warmup + TIMED) * FRAMES_PER_BATCH}",
                 "eval.episodes=1",
