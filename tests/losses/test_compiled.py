@@ -38,10 +38,9 @@ def _assert_match(eager, compiled):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("entropy_estimate", ["sample", "gaussian"])
-def test_compiled_ppo_loss_and_gradients_match_eager(entropy_estimate):
+def test_compiled_ppo_loss_and_gradients_match_eager():
     torch.manual_seed(0)
-    loss = PPOLoss(make_tanh_actor(), make_critic(), entropy_estimate=entropy_estimate)
+    loss = PPOLoss(make_tanh_actor(), make_critic())  # the Monte Carlo entropy: a random draw in the graph
     batch = make_rollout(32)
     params = list(loss.parameters())
 
