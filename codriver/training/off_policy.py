@@ -16,8 +16,9 @@ During the first ``algo.init_random_frames`` frames the agent's action is unifor
 box (human guidance, when there is one, still applies) and no update runs.
 
 With ``algo.compile_update`` the critic and actor losses run compiled (``critic_loss``, ``actor_loss``;
-``codriver.compiling``) with the critics under ``torch.vmap``: the loss's ``deactivate_vmap`` loop swaps
-entries of a global registry at every call, which makes Dynamo recompile at every call.
+``codriver.compiling``) with the critics under ``torch.vmap``, the form Dynamo traces natively (the
+``deactivate_vmap`` loop edits pytree's global registry at every call; compiled, the two forms took
+1,522 and 1,484 ms CPU per update of 64 steps of 1024 on this CPU).
 """
 
 from __future__ import annotations
