@@ -8,6 +8,7 @@ runs once per observation). An epoch is a random permutation of the flat batch c
 ``len // minibatch_size`` disjoint minibatches (the remainder is left out of that epoch).
 With ``algo.pretrain.enabled`` the actor is first fitted to the scenario expert's demonstrations
 (``codriver.training.pretrain.pre_initialise_actor``: the TanhNormal's negative log-likelihood).
+With ``algo.compile_update`` the minibatch loss runs compiled (``loss_forward``; ``codriver.compiling``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 from hydra.utils import instantiate
 from tensordict import TensorDictBase
 
+from codriver.compiling import compile_loss
 from codriver.training.common import Trainer, adam
 from codriver.training.pretrain import pre_initialise_actor
 
@@ -59,6 +61,8 @@ class OnPolicyTrainer(Trainer):
             actor_network=self.actor, critic_network=self.critic, gamma=algo.gamma, lmbda=algo.gae_lambda
         )
         self.optimizer = adam(self.loss.parameters(), lr=algo.lr)
+        # ClipPPOLoss branches on its clip_value buffer: a graph break, so not fullgraph
+        self.loss_forward = compile_loss(self.loss, fullgraph=False) if algo.compile_update else self.loss
         keys = self.loss.tensor_keys  # what PPOLoss reads; the rest of a batch is not copied into minibatches
         self.minibatch_keys = sorted(
             {
@@ -101,7 +105,7 @@ class OnPolicyTrainer(Trainer):
         count = 0
         for _ in range(algo.epochs):
             for index in minibatch_indices(flat.shape[0], algo.minibatch_size, flat.device):
-                out = self.loss(flat[index])
+                out = self.loss_forward(flat[index])
                 total = sum(out[k] for k in PPO_LOSS_TERMS if k in out.keys())
                 self.optimizer.zero_grad(set_to_none=True)
                 total.backward()

@@ -64,7 +64,8 @@ class DemonstrationSchema:
 @dataclass
 class ActorPretrainSchema:
     """Supervised pre-initialisation of the actor (PPO's or the TD3 family's) before reinforcement
-    learning (Hug-DRL, Experiment A): ``epochs`` passes of squared-error BC over the demonstrations
+    learning (Hug-DRL, Experiment A): ``epochs`` passes of BC over the demonstrations, the squared error
+    for a deterministic actor and the negative log-likelihood for a TanhNormal one
     (``codriver.training.pretrain.pretrain_actor``); off unless ``enabled``."""
 
     enabled: bool = False
@@ -76,7 +77,17 @@ class ActorPretrainSchema:
 
 
 @dataclass
-class PPOAlgoSchema:
+class UpdateCompileSchema:
+    """``compile_update``: ``torch.compile`` the losses' forward passes (PPO's minibatch loss; the TD3
+    family's critic and actor losses, whose critics then run under ``torch.vmap``), so their backward
+    runs AOTAutograd's compiled graph too (``codriver.compiling``). The first update compiles (tens of
+    seconds on a CPU); docs/results.md has the measured gain, which decides the default."""
+
+    compile_update: bool = False
+
+
+@dataclass
+class PPOAlgoSchema(UpdateCompileSchema):
     """On-policy PPO: collect B x T, GAE, ``epochs`` passes of minibatches, linear lr decay.
 
     Race paper Table A.3: lr decays linearly from 2.5e-4 to 0.5e-4 over training
@@ -108,7 +119,7 @@ class ExplorationSchema:
 
 
 @dataclass
-class TD3AlgoSchema:
+class TD3AlgoSchema(UpdateCompileSchema):
     """Off-policy TD3 family: replay buffer on the env's device, delayed actor, soft targets;
     ``init_random_frames`` of uniform actions before the first update."""
 
