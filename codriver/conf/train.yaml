@@ -112,6 +112,8 @@ hydra:
         env.<field>=...          any scenario field, e.g. env.lidar_rays=9 env.track=sprint
         algo.<field>=...         the algorithm's hyper-parameters, e.g. algo.lr=1e-4 algo.epochs=8
         algo.compile_update=true torch.compile the losses (PPO, TD3 family); default false, see docs/results.md
+        algo.pretrain.enabled=true  clone the scenario's expert before PPO or TD3 starts
+                                 (algo.pretrain.demonstrations.noise_std=0.3: DART demonstrations)
         network.<field>=...      layer sizes and activation, e.g. network.actor=[256,256]
         collector.<field>=...    batch: collector.num_envs=64 collector.steps_per_env=32
         logger.<field>=...       e.g. logger.flush_every_s=10

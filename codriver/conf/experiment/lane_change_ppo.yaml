@@ -9,7 +9,22 @@ env:
   # two pedals that is half throttle and half brake, which stops the car within seconds; PPO then
   # learns to stand still, where nothing can happen. The one pedal's middle is coasting.
   action_layout: throttle_brake
+  vehicle_params:
+    # The road car's +-0.6 rad at steer = +-1 puts a lane change at 25 m/s (about 0.008 rad) at 1 % of
+    # the action range, below the policy's exploration noise and its cloning error. +-0.1 rad still
+    # reaches the tyres' limit above 16 m/s (wheelbase 2.6 m, mu 1) and turns on a 26 m radius.
+    max_steer_rad: 0.1
 algo:
+  # Behavioural cloning of the traffic expert before PPO starts, from DART demonstrations (the
+  # expert's executed action carries noise, its label does not), so the policy also learns the
+  # way back from the states its own errors lead to.
+  pretrain:
+    enabled: true
+    epochs: 20
+    batch_size: 1024
+    demonstrations:
+      frames: 262_144
+      noise_std: 0.3
   # A 5 s horizon, enough to see a gap close or the road edge come, and less return variance for
   # the critic to fit in a 30-minute run than 0.995's 10 s.
   gamma: 0.99
