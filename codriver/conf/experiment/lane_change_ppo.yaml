@@ -25,6 +25,10 @@ algo:
     demonstrations:
       frames: 262_144
       noise_std: 0.3
+  # Fine-tuning the clone: at 2.5e-4 PPO pulled its success down from 0.70 to 0.42-0.55 in 30 minutes,
+  # at 5e-5 it stayed at 0.58-0.69 (docs/results.md).
+  lr: 5e-5
+  lr_end: 5e-5
   # A 5 s horizon, enough to see a gap close or the road edge come, and less return variance for
   # the critic to fit in a 30-minute run than 0.995's 10 s.
   gamma: 0.99
