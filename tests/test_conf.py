@@ -169,6 +169,8 @@ def test_experiment_presets_build(experiment, tmp_path):
     if cfg.algo.get("pretrain", {}).get("enabled"):
         cfg.algo.pretrain.demonstrations.frames = 64
         cfg.algo.pretrain.epochs = 1
+        cfg.algo.pretrain.dagger.frames = 64
+        cfg.algo.pretrain.dagger.epochs = 1
     trainer = _build(cfg, tmp_path)
     with torch.no_grad():
         action = trainer.eval_policy(trainer.env.reset()).get("action")

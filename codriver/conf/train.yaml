@@ -113,7 +113,8 @@ hydra:
         algo.<field>=...         the algorithm's hyper-parameters, e.g. algo.lr=1e-4 algo.epochs=8
         algo.compile_update=true torch.compile the losses (PPO, TD3 family); default false, see docs/results.md
         algo.pretrain.enabled=true  clone the scenario's expert before PPO or TD3 starts
-                                 (algo.pretrain.demonstrations.noise_std=0.3: DART demonstrations)
+                                 (algo.pretrain.demonstrations.noise_std=0.3: DART demonstrations;
+                                 algo.pretrain.dagger.rounds=2: DAgger rounds on the clone's own states)
         network.<field>=...      layer sizes and activation, e.g. network.actor=[256,256]
         collector.<field>=...    batch: collector.num_envs=64 collector.steps_per_env=32
         logger.<field>=...       e.g. logger.flush_every_s=10

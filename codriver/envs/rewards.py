@@ -20,6 +20,7 @@ REFERENCE_SPEED_MPS = 20.0
 """v_ref of race paper eq. (7), Table A.2: the progress term in metres is divided by it."""
 RACE_WEIGHTS = {
     "progress": 1.0 / REFERENCE_SPEED_MPS,
+    "time": 0.0,
     "finish": 100.0,
     "off_track": -10.0,
     "turning_back": -10.0,
@@ -29,8 +30,10 @@ RACE_WEIGHTS = {
     "action": -1.0,
 }
 """Race paper Table A.2 values; "action" enters eq. (10) with a minus sign. Progress is
-weighted 1 / v_ref as in eq. (7) (the constant -ts of eq. (7) is dropped, as eq. (8) does), so a
--10 penalty weighs as much as 200 m of progress, as in the paper's Table A.2 scale. "stalled" is
+weighted 1 / v_ref as in eq. (7); the constant -ts of eq. (7) is the "time" term (the step time,
+s), weighted 0 as eq. (8) drops it (``env.reward_weights.time=-1`` restores eq. (7): a step then
+pays ts (v / v_ref - 1), positive only above v_ref). A -10 penalty weighs as much as 200 m of
+progress, as in the paper's Table A.2 scale. "stalled" is
 codriver's, not the paper's (see ``race_events``)."""
 TOR_TERMS = ("finish_speed", "on_road", "off_road")
 TOR_WEIGHTS = {"finish_speed": 1.0, "on_road": 0.01, "off_road": -1.0}

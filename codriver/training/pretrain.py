@@ -18,14 +18,18 @@ family's deterministic actor and the negative log-likelihood for PPO's TanhNorma
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any, Iterator
 
 import torch
 from hydra.utils import instantiate
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import ExplorationType, set_exploration_type
 
 from codriver.collectors.factory import replay_buffer
-from codriver.keys import ACTION
+from codriver.collectors.humans.experts import ExpertLabels, scenario_expert
+from codriver.envs.transforms import wrap_env
+from codriver.keys import ACTION, EXPERT_ACTION, OBSERVATION
 from codriver.losses.bc import BCLoss
 from codriver.training.bc_module import BCModule
 from codriver.training.common import Trainer, derived_seed
@@ -113,15 +117,39 @@ def pretrain_actor(
     return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]
 
 
+def expert_labelled_rollout(env, actor, expert, frames: int) -> TensorDict:
+    """[N >= frames] (observation, action) pairs from ``actor`` driving ``env`` deterministically, each
+    state labelled with ``expert``'s action in it (``ExpertLabels``); observations as ``env`` gives them."""
+    steps = math.ceil(frames / env.batch_size.numel())
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        rollout = env.rollout(steps, ExpertLabels(actor, expert), break_when_any_done=False).reshape(-1)
+    return TensorDict(
+        {OBSERVATION: rollout.get(OBSERVATION), ACTION: rollout.get(EXPERT_ACTION)}, batch_size=rollout.batch_size
+    )
+
+
 def pre_initialise_actor(trainer: Trainer) -> None:
     """Fit ``trainer.actor`` to ``algo.pretrain.demonstrations`` (recorded by the scenario's expert on
-    training roads unless a saved set is named), observations normalised as the trainer's."""
+    training roads unless a saved set is named), observations normalised as the trainer's; then
+    ``algo.pretrain.dagger.rounds`` DAgger rounds on training roads (``DaggerSchema``)."""
     cfg = trainer.cfg.algo.pretrain
     seed = derived_seed(trainer.cfg.seed, "demonstrations")
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
     demos = normalize_observations(demos, trainer.obs_norm, trainer.device)
-    losses = pretrain_actor(
-        trainer.actor, demos, epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm
-    )
+    fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm)
+    losses = pretrain_actor(trainer.actor, demos, epochs=cfg.epochs, **fit)
     log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
+    dagger = cfg.dagger
+    if dagger.rounds < 0 or (dagger.rounds > 0 and (dagger.frames < 1 or dagger.epochs < 1)):
+        raise ValueError(f"algo.pretrain.dagger: needs rounds >= 0, frames >= 1 and epochs >= 1, got {dict(dagger)}")
+    if dagger.rounds == 0:
+        return
+    env = wrap_env(
+        trainer.base_env(train=True, seed=derived_seed(trainer.cfg.seed, "dagger"), compile=False), trainer.obs_norm
+    )
+    expert = scenario_expert(env)
+    for round_index in range(dagger.rounds):
+        demos = torch.cat([demos, expert_labelled_rollout(env, trainer.actor, expert, dagger.frames)])
+        losses = pretrain_actor(trainer.actor, demos, epochs=dagger.epochs, **fit)
+        log.info("DAgger round %d: %d frames, BC loss %.4f", round_index + 1, demos.numel(), losses[-1])

@@ -62,6 +62,19 @@ class DemonstrationSchema:
 
 
 @dataclass
+class DaggerSchema:
+    """DAgger rounds after the first fit (Ross, Gordon and Bagnell, "A Reduction of Imitation Learning
+    and Structured Prediction to No-Regret Online Learning", 2011, Algorithm 3.1 with beta_i = 0 from
+    the first round on): the fitted actor drives ``frames`` training frames (deterministic), the
+    scenario's expert labels every state it visits, the labelled states join the demonstration set and
+    the actor is fitted again for ``epochs`` passes over all of it. ``rounds`` 0: off."""
+
+    rounds: int = 0
+    frames: int = 65_536
+    epochs: int = 5
+
+
+@dataclass
 class ActorPretrainSchema:
     """Supervised pre-initialisation of the actor (PPO's or the TD3 family's) before reinforcement
     learning (Hug-DRL, Experiment A): ``epochs`` passes of BC over the demonstrations, the squared error
@@ -74,6 +87,7 @@ class ActorPretrainSchema:
     lr: float = 1e-3
     max_grad_norm: Optional[float] = 1.0
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
+    dagger: DaggerSchema = field(default_factory=DaggerSchema)
 
 
 @dataclass

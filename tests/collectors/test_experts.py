@@ -7,6 +7,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
+from tensordict.nn import TensorDictModule
 
 from codriver.collectors import load_demonstrations
 from codriver.collectors.humans import AutopilotExpert, ExpertPolicy, scenario_expert
@@ -16,6 +17,7 @@ from codriver.envs.lane_expert import LaneExpert
 from codriver.keys import ACTION, EXPERT_ACTION, OBSERVATION
 from codriver.training import trainer_class
 from codriver.training.common import derived_seed
+from codriver.training.pretrain import expert_labelled_rollout
 
 register()
 TINY = [
@@ -94,3 +96,39 @@ def test_dart_demonstrations_label_the_expert_action(tmp_path):
     torch.testing.assert_close(trainer.demos[ACTION], demos[EXPERT_ACTION].reshape(-1, demos[ACTION].shape[-1]))
     raw_observation = demos[OBSERVATION].reshape(-1, loc.shape[-1])
     torch.testing.assert_close(trainer.demos[OBSERVATION], (raw_observation - loc) / scale)
+
+
+def _braking_policy(env):
+    """Straight ahead on full brake: an action the lane expert never gives at the start of a road."""
+    action = torch.tensor([0.0, 0.0, 1.0]).expand(env.batch_size[0], 3)  # steer, accelerate, brake
+    return TensorDictModule(lambda observation: action.clone(), in_keys=[OBSERVATION], out_keys=[ACTION])
+
+
+def test_dagger_rollout_is_driven_by_the_learner_and_labelled_by_the_expert():
+    """DAgger's data: the states are those of the learner's own rollout, the labels the expert's
+    action in each of them (not the executed one)."""
+    env = make_env("lane_change", batch_size=4, road_bank_size=2, seed=5)
+    learner = _braking_policy(env)
+    data = expert_labelled_rollout(env, learner, scenario_expert(env), frames=4 * 6)
+    same = make_env("lane_change", batch_size=4, road_bank_size=2, seed=5)
+    expert = scenario_expert(same)
+    td, observations, labels = same.reset(), [], []
+    for _ in range(6):
+        labels.append(expert(td))
+        observations.append(td[OBSERVATION])
+        _, td = same.step_and_maybe_reset(learner(td))
+    torch.testing.assert_close(data[OBSERVATION], torch.stack(observations, 1).reshape(-1, data[OBSERVATION].shape[-1]))
+    torch.testing.assert_close(data[ACTION], torch.stack(labels, 1).reshape(-1, 3))
+    assert (data[ACTION][:, 2] < 1.0).all(), "the labels must be the expert's, not the executed full brake"
+
+
+def test_dagger_rounds_refit_the_clone_and_reject_bad_settings(tmp_path):
+    pretrain = ["algo=ppo", "algo.minibatch_size=64", "algo.pretrain.enabled=true"]
+    pretrain.append("algo.pretrain.demonstrations.frames=64")
+    clone = _trainer(pretrain, tmp_path / "clone")
+    rounds = ["algo.pretrain.dagger.rounds=1", "algo.pretrain.dagger.frames=64"]
+    dagger = _trainer([*pretrain, *rounds], tmp_path / "dagger")
+    params = dict(clone.actor.named_parameters())
+    assert any(not torch.equal(value, params[name]) for name, value in dagger.actor.named_parameters())
+    with pytest.raises(ValueError, match="algo.pretrain.dagger"):
+        _trainer([*pretrain, "algo.pretrain.dagger.rounds=1", "algo.pretrain.dagger.epochs=0"], tmp_path / "bad")

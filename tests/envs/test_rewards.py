@@ -86,7 +86,7 @@ def test_weighted_sum():
 @pytest.mark.parametrize(
     "scenario,weights,overrides",
     [
-        ("race", RACE_WEIGHTS, {"reward_weights": {"progress": 2.0, "action": -0.5}}),
+        ("race", RACE_WEIGHTS, {"reward_weights": {"progress": 2.0, "action": -0.5, "time": -1.0}}),
         (
             "tor",
             TOR_WEIGHTS,
@@ -117,3 +117,14 @@ def test_race_progress_term_is_eq8_metres_along_the_centre_line():
     term = td.get(reward_term("progress"))[..., 0]
     torch.testing.assert_close(term.sum(1), progress[:, -1], rtol=1e-5, atol=1e-4)
     assert (progress[:, -1] > 9.0).all(), "about 20 m/s for 0.5 s"
+
+
+def test_race_eq7_time_term_pays_nothing_at_the_reference_speed():
+    """Eq. (7) with the time term: r = ds / v_ref - ts; a car coasting at about v_ref = 20 m/s earns
+    about 0 a step, and the time term is the step time."""
+    env = make_env("race", preset=None, batch_size=2, start_speed_mps=20.0, reward_weights={"time": -1.0})
+    td = env.rollout(10, actions=torch.zeros(10, 2, 2), break_when_any_done=False)
+    torch.testing.assert_close(td.get(reward_term("time")), torch.full((2, 10, 1), 0.05))
+    progress_m = td.get(info("progress"))[:, -1, 0]
+    torch.testing.assert_close(td["next", REWARD].sum((1, 2)), progress_m / 20.0 - 10 * 0.05)
+    assert td["next", REWARD].abs().max() < 0.01, "coasting near 20 m/s: ds / v_ref and ts about cancel"

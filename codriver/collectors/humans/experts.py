@@ -103,6 +103,23 @@ class ExpertPolicy(TensorDictModuleBase):
         return tensordict.set(ACTION, torch.maximum(torch.minimum(action + noise, high), low))
 
 
+class ExpertLabels(TensorDictModuleBase):
+    """``policy`` drives and ``expert`` labels: writes ``policy``'s ``ACTION`` and the expert's own
+    action in the same state into ``EXPERT_ACTION`` (DAgger's data: Ross, Gordon and Bagnell, 2011,
+    the learner's state distribution with the expert's labels)."""
+
+    def __init__(self, policy, expert: Expert) -> None:
+        super().__init__()
+        self.in_keys = list(policy.in_keys)
+        self.out_keys = [*policy.out_keys, EXPERT_ACTION]
+        self.policy = policy
+        self.expert = expert
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        label = self.expert(tensordict)
+        return self.policy(tensordict).set(EXPERT_ACTION, label)
+
+
 def road_edge_trigger(env, *, max_track_position: float = 0.8, max_heading_error_rad: float = 0.5) -> AnyTrigger:
     """The simulated human's state rule for a codriver env (Hug-DRL's lateral-error trigger,
     PHIL-TD3's offset or heading rule): fires where the car is near the road

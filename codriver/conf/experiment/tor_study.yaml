@@ -11,3 +11,6 @@ algo:
   demonstrations:
     path: tor_study/participants
     held_out: P01
+# A fold's budget is frames (the wall clock, train.yaml's max_wall_s, only guards it): 200,000 frames
+# took 8 minutes of one core here on 100-150 m roads (docs/results.md).
+total_frames: 200_000

@@ -170,6 +170,7 @@ class RaceScenario(Scenario):
         finished = race.laps >= cfg.laps
         terms = {
             "progress": rewards.progress_reward(ds),
+            "time": torch.full_like(ds, cfg.dt_s),
             "finish": finished.float(),
             **{k: v.float() for k, v in events.items()},
             "action": rewards.action_penalty(raw_action, cfg.action_penalty_scale, cfg.action_penalty_bound),
