@@ -87,6 +87,17 @@ def test_a_lap_time_best_metric_keeps_the_last_checkpoint_as_best_until_a_lap(tm
     assert load_checkpoint(tmp_path, "best")["frames"] == load_checkpoint(tmp_path, "last")["frames"]
 
 
+def test_best_checkpoint_is_the_best_evaluation_even_between_checkpoints(tmp_path):
+    """Evaluations every 256 frames, one checkpoint at the end: best.pt holds the frames of the
+    evaluation with the highest return, wherever it fell."""
+    cfg = _compose(["eval.every_frames=256", "checkpoint.every_frames=1_000_000", *_small("ppo")])
+    run(cfg, tmp_path)
+    returns = read_scalars(tmp_path / "run.mcap")["/eval/return"]
+    best = max(range(len(returns.values)), key=lambda i: (returns.values[i], -i))
+    assert load_checkpoint(tmp_path, "best")["frames"] == list(returns.steps)[best]
+    assert load_checkpoint(tmp_path, "last")["frames"] == cfg.total_frames
+
+
 def _final_state(path: Path) -> dict:
     return load_checkpoint(path, "last")
 

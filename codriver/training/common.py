@@ -304,10 +304,11 @@ class Trainer(abc.ABC):
             self.logger.log_eval_scene(self.frames, **arrays, file_metadata={"frames": self.frames})
         self.last_eval = {**metrics, "frames": self.frames}
         log.info("eval at %d frames: %s", self.frames, ", ".join(f"{k}={v:.4g}" for k, v in metrics.items()))
+        resume.save_best(self)
         return metrics
 
     def save_checkpoint(self) -> None:
-        """``last.pt`` always, ``best.pt`` when this evaluation beat the best (``resume.save``)."""
+        """``last.pt`` (``resume.save``); ``best.pt`` is written by the evaluation that beats the best."""
         resume.save(self)
 
 

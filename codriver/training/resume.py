@@ -60,17 +60,21 @@ def new_best(last_eval: dict[str, float], frames: int, best_metric: str, best_sc
     return None
 
 
-def save(trainer: Trainer) -> None:
-    """``last.pt`` (with the replay buffer, if any) always, ``best.pt`` when the evaluation at this
-    frame count beat the best score (``new_best``), or as long as no evaluation has had a finite
-    score (a lap-time metric before the first lap); both atomic (``codriver.checkpoint``)."""
+def save_best(trainer: Trainer) -> None:
+    """``best.pt`` at once when the evaluation just run beat the best score (``new_best``), so an
+    evaluation that falls between two checkpoints is not lost (atomic, ``codriver.checkpoint``)."""
     score = new_best(trainer.last_eval, trainer.frames, trainer.cfg.checkpoint.best_metric, trainer.best_score)
-    improved = score is not None or trainer.best_score == -math.inf
     if score is not None:
         trainer.best_score = score
+        save_checkpoint(trainer.run_dir, checkpoint_state(trainer), "best")
+
+
+def save(trainer: Trainer) -> None:
+    """``last.pt`` (with the replay buffer, if any), and ``best.pt`` too as long as no evaluation has
+    had a finite score (a lap-time metric before the first lap); both atomic."""
     state = checkpoint_state(trainer)
     save_checkpoint(trainer.run_dir, state, "last", replay_buffer=trainer.checkpointed_buffer())
-    if improved:
+    if trainer.best_score == -math.inf:
         save_checkpoint(trainer.run_dir, state, "best")
 
 
