@@ -31,7 +31,7 @@ RACE_WEIGHTS = {
 }
 """Race paper Table A.2 values; "action" enters eq. (10) with a minus sign. Progress is
 weighted 1 / v_ref as in eq. (7); the constant -ts of eq. (7) is the "time" term (the step time,
-s), weighted 0 as eq. (8) drops it (``env.reward_weights.time=-1`` restores eq. (7): a step then
+s), weighted 0 as eq. (8) drops it (``+env.reward_weights.time=-1`` restores eq. (7): a step then
 pays ts (v / v_ref - 1), positive only above v_ref). A -10 penalty weighs as much as 200 m of
 progress, as in the paper's Table A.2 scale. "stalled" is
 codriver's, not the paper's (see ``race_events``)."""
