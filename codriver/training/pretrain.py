@@ -133,6 +133,9 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     training roads unless a saved set is named), observations normalised as the trainer's; then
     ``algo.pretrain.dagger.rounds`` DAgger rounds on training roads (``DaggerSchema``)."""
     cfg = trainer.cfg.algo.pretrain
+    dagger = cfg.dagger
+    if dagger.rounds < 0 or (dagger.rounds > 0 and (dagger.frames < 1 or dagger.epochs < 1)):
+        raise ValueError(f"algo.pretrain.dagger: needs rounds >= 0, frames >= 1 and epochs >= 1, got {dict(dagger)}")
     seed = derived_seed(trainer.cfg.seed, "demonstrations")
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
@@ -140,9 +143,6 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm)
     losses = pretrain_actor(trainer.actor, demos, epochs=cfg.epochs, **fit)
     log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
-    dagger = cfg.dagger
-    if dagger.rounds < 0 or (dagger.rounds > 0 and (dagger.frames < 1 or dagger.epochs < 1)):
-        raise ValueError(f"algo.pretrain.dagger: needs rounds >= 0, frames >= 1 and epochs >= 1, got {dict(dagger)}")
     if dagger.rounds == 0:
         return
     env = wrap_env(
