@@ -15,6 +15,7 @@ takes seconds to recover and leaves the car without rear grip in the next corner
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -55,6 +56,18 @@ class AutopilotParams:
     grip_fraction: float = 0.0
     """If > 0, accelerator and brake are capped so that each axle's drive or brake force stays
     within this fraction of the longitudinal grip its tyres have left (``pedal_limits``; 0 = off)."""
+    line: str = "centre"
+    """The followed line: "centre", or "min_curvature" (the minimum-curvature racing line,
+    ``line_margin_m`` from the edges; circuits only)."""
+    line_margin_m: float = 1.95
+    """Distance of the racing line from the track edges, m (half the car's width and a margin)."""
+    reference_grip_fraction: float = 0.0
+    """If > 0, the corner speeds ahead are the quasi-steady-state limit speeds of the car's point mass
+    on the followed line at this fraction of its friction (``codriver.eval.reference``: friction
+    circle with downforce, drag, power and brake limits) instead of sqrt(a_lat / |kappa|); circuits only."""
+    reference_lead_s: float = 0.0
+    """With ``reference_grip_fraction``: the previewed distances are shortened by this many seconds
+    at the current speed (the lag from pedal to speed)."""
 
 
 RACE_EXPERT = AutopilotParams(
@@ -73,6 +86,28 @@ RACE_EXPERT = AutopilotParams(
 )
 """The autopilot adapted to race speeds (a simple expert for the race scenario)."""
 
+RACE_LINE_EXPERT = AutopilotParams(
+    lookahead_m=8.0,
+    lookahead_time_s=0.35,
+    speed_min_mps=148.0,
+    speed_max_mps=150.0,
+    throttle_gain_per_mps=0.5,
+    brake_decel_mps2=6.0,
+    brake_gain_per_mps=0.5,
+    preview_m=320.0,
+    preview_points=40,
+    traction_slip=0.2,
+    grip_fraction=0.9,
+    line="min_curvature",
+    reference_grip_fraction=0.9,
+    reference_lead_s=0.3,
+)
+"""A limit-aware race expert: the racing line at the speeds of the car's limit lap on it with 10 % of
+the friction held back (docs/results.md has its laps of the real circuits)."""
+
+RACE_EXPERTS = {"autopilot": RACE_EXPERT, "racing_line": RACE_LINE_EXPERT}
+"""The race scenario's scripted experts by name (``RaceConfig.expert``)."""
+
 
 class Autopilot:
     """The autopilot on one road bank and car: ``autopilot(road_idx, vertex_idx, s_m, car,
@@ -87,16 +122,50 @@ class Autopilot:
         self.bank, self.params, self.ap = bank, params, ap
         ds_min = float(bank.ds_m.min())
         self.preview_stride = max(1, int(round(ap.preview_m / ap.preview_points / ds_min)))
+        self.line_offset_m = self.reference_speed_mps = None
+        if ap.line != "centre" or ap.reference_grip_fraction > 0:
+            from codriver.eval.reference import bank_line_references
 
-    def speed_limit_ahead(self, road_idx: torch.Tensor, vertex_idx: torch.Tensor) -> torch.Tensor:
+            offset, speed = bank_line_references(
+                bank, params, ap.line, grip_fraction=ap.reference_grip_fraction or 1.0, margin_m=ap.line_margin_m
+            )
+            as_tensor = functools.partial(torch.as_tensor, dtype=bank.curvature_1pm.dtype, device=bank.device)
+            self.line_offset_m = as_tensor(offset) if ap.line != "centre" else None
+            self.reference_speed_mps = as_tensor(speed) if ap.reference_grip_fraction > 0 else None
+
+    def speed_limit_ahead(
+        self, road_idx: torch.Tensor, vertex_idx: torch.Tensor, speed_mps: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """[B] m/s: the highest speed from which every previewed vertex k (D_k ahead) can still be
-        reached at its corner speed, min_k sqrt(a_lat / |kappa_k| + 2 a_brake D_k)."""
+        reached at its corner speed v_k, min_k sqrt(v_k^2 + 2 a_brake D_k), with v_k^2 = a_lat / |kappa_k|,
+        or with ``reference_grip_fraction`` the line's limit speed and D_k shortened by
+        ``reference_lead_s`` x ``speed_mps`` [B] (0 where None)."""
         bank, ap, stride = self.bank, self.ap, self.preview_stride
         idx = window_vertices(vertex_idx, ap.preview_points, bank.n_points[road_idx], bank.closed[road_idx], stride)
-        kappa = gather_window(bank.curvature_1pm, road_idx, idx).abs().clamp_min(1e-4)
         steps = stride * torch.arange(ap.preview_points, device=road_idx.device)
         dist = steps[None, :] * bank.ds_m[road_idx][:, None]
-        return torch.sqrt(ap.lateral_accel_mps2 / kappa + 2.0 * ap.brake_decel_mps2 * dist).amin(-1)
+        if self.reference_speed_mps is None:
+            corner_sq = ap.lateral_accel_mps2 / gather_window(bank.curvature_1pm, road_idx, idx).abs().clamp_min(1e-4)
+        else:
+            corner_sq = gather_window(self.reference_speed_mps, road_idx, idx).square()
+            if speed_mps is not None:
+                dist = (dist - ap.reference_lead_s * speed_mps[:, None]).clamp_min(0.0)
+        return torch.sqrt(corner_sq + 2.0 * ap.brake_decel_mps2 * dist).amin(-1)
+
+    def line_point(self, road_idx: torch.Tensor, s_m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(x_m, y_m) [B] of the followed line at centre-line arc length ``s_m`` [B]: the centre-line
+        point, moved along its normal by the line's offset (linear between vertices)."""
+        x, y, heading, i = point_at_s(self.bank, road_idx, s_m)
+        if self.line_offset_m is None:
+            return x, y
+        bank = self.bank
+        n, p = bank.n_points[road_idx], bank.s_m.shape[-1]
+        s_wrapped = torch.remainder(s_m, bank.length_m[road_idx])
+        t = ((s_wrapped - torch.take(bank.s_m, road_idx * p + i)) / bank.ds_m[road_idx]).clamp(0.0, 1.0)
+        a0 = torch.take(self.line_offset_m, road_idx * p + i)
+        a1 = torch.take(self.line_offset_m, road_idx * p + torch.remainder(i + 1, n))
+        offset = a0 + t * (a1 - a0)
+        return x - torch.sin(heading) * offset, y + torch.cos(heading) * offset
 
     def pedal_limits(self, car: VehicleState) -> tuple[torch.Tensor, torch.Tensor]:
         """[B] highest throttle and brake whose force every axle can transmit.
@@ -135,7 +204,7 @@ class Autopilot:
         ap, params = self.ap, self.params
         speed = torch.sqrt(car.vx_mps * car.vx_mps + car.vy_mps * car.vy_mps)
         lookahead = ap.lookahead_m + ap.lookahead_time_s * speed
-        tx, ty, _, _ = point_at_s(self.bank, road_idx, s_m + lookahead)
+        tx, ty = self.line_point(road_idx, s_m + lookahead)
         dx, dy = tx - car.x_m, ty - car.y_m
         c, s = torch.cos(car.yaw_rad), torch.sin(car.yaw_rad)
         ahead, left = c * dx + s * dy, c * dy - s * dx
@@ -143,7 +212,7 @@ class Autopilot:
         # Pure pursuit: the arc through the target point has curvature 2 * left / dist^2.
         steer_rad = torch.atan(params.wheelbase_m * 2.0 * left / dist2)
         steer_cmd = (steer_rad / params.max_steer_rad).clamp(-1.0, 1.0)
-        top = self.speed_limit_ahead(road_idx, vertex_idx).clamp(max=ap.speed_max_mps)
+        top = self.speed_limit_ahead(road_idx, vertex_idx, speed).clamp(max=ap.speed_max_mps)
         bottom = top - (ap.speed_max_mps - ap.speed_min_mps)
         throttle_on = torch.where(speed < bottom, True, torch.where(speed > top, False, throttle_on))
         throttle = torch.where(throttle_on, (ap.throttle_gain_per_mps * (top - speed)).clamp(0.0, 1.0), 0.0)

@@ -63,6 +63,10 @@ class RaceConfig(ScenarioConfig):
 
     track: Optional[str] = "grand_prix"
     """Built-in track name or path of a track CSV; None drives the procedural circuit bank."""
+    expert: str = "autopilot"
+    """The scripted expert of demonstrations, DAgger labels and simulated humans (``RACE_EXPERTS``):
+    "autopilot" (centre line, corner speeds at 8 m/s^2) or "racing_line" (the racing line at 90 % of
+    the limit lap's speeds; it builds the line of every circuit first, about 0.3 s each)."""
     road_length_m: List[float] = field(default_factory=lambda: [2000.0, 6000.0])
     circuit_min_radius_m: float = 8.0
     """Tightest corner of a procedural circuit, m. The real circuits (TUM FTM racetrack database) have

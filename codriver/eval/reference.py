@@ -352,6 +352,45 @@ def racing_line(centre: Polyline, margin_m: float = CAR_WIDTH_M / 2, ds_m: float
     return spline_resample(line, ds_m)
 
 
+def bank_line_references(
+    bank: RoadBank,
+    params: VehicleParams,
+    line: str = "centre",
+    *,
+    grip_fraction: float = 1.0,
+    margin_m: float = CAR_WIDTH_M / 2,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(offset_m [R, P], speed_mps [R, P]) at every vertex of every road of ``bank`` (closed roads only):
+    the lateral offset of the driven ``line`` from the centre line (m, positive left, along the centre
+    line's vertex normals; ``min_curvature_offsets`` for "min_curvature", 0 for "centre") and the
+    quasi-steady-state limit speed at that point of the line (``speed_profile_mps``) of the point mass
+    of ``params`` with its friction coefficient scaled by ``grip_fraction`` (a driver's margin below
+    the limit). Unlike ``reference_lap`` the line is not resampled: vertex i of the line is the
+    centre line's vertex i moved along its normal, so a car's Frenet vertex indexes both tables.
+    Padding vertices past a road's ``n_points`` hold its last valid vertex's values."""
+    if line not in LINES:
+        raise ValueError(f"line={line!r}: choose one of {list(LINES)}")
+    if not 0.0 < grip_fraction <= 1.0:
+        raise ValueError(f"grip_fraction must be in (0, 1], got {grip_fraction}")
+    if not bool(bank.closed.all()):
+        raise ValueError("bank_line_references needs closed roads (circuits): the limit lap is a closed lap")
+    car = PointMass.of(params)
+    car = PointMass(**{**car.__dict__, "friction_mu": car.friction_mu * grip_fraction})
+    rows, width = bank.curvature_1pm.shape
+    offset, speed = np.zeros((rows, width)), np.zeros((rows, width))
+    for r in range(rows):
+        centre = bank.polyline(r)
+        xy = np.asarray(centre.xy, dtype=np.float64)
+        alpha = min_curvature_offsets(centre, margin_m) if line == "min_curvature" else np.zeros(len(xy))
+        geo = polyline_geometry(xy + alpha[:, None] * left_normals(xy), True)
+        seg_m = np.diff(np.append(geo["s_m"], geo["length_m"]))
+        n = len(xy)
+        offset[r, :n], offset[r, n:] = alpha, alpha[-1]
+        speed[r, :n] = speed_profile_mps(car, geo["curvature_1pm"], seg_m)
+        speed[r, n:] = speed[r, n - 1]
+    return offset, speed
+
+
 def reference_lap(
     track,
     params: VehicleParams | PointMass | None = None,

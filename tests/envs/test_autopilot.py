@@ -107,3 +107,67 @@ def test_race_expert_passes_club_where_unlimited_pedals_spun_the_car():
     done = td["next", "done"][0, :, 0]
     assert not done.any(), f"episode ended at step {int(done.float().argmax())}"
     assert float(td["next", "info", "progress"][0, -1, 0]) > 500.0
+
+
+def ring_bank(radius_m=60.0, half_width_m=6.0, ds_m=2.0):
+    n = round(2 * math.pi * radius_m / ds_m)
+    angle = 2 * math.pi * np.arange(n) / n
+    xy = radius_m * np.stack([np.cos(angle), np.sin(angle)], 1)
+    return RoadBank.from_polylines([(xy, np.full(n, half_width_m), np.full(n, half_width_m), True)])
+
+
+def test_the_racing_line_autopilot_aims_at_its_line_at_the_limit_speed_of_the_ring():
+    """On a ring (no downforce, drag or rolling) the followed point lies on the line's circle of
+    radius r - alpha (the offset, positive left: inward), and the speed limit ahead is that line's
+    sqrt(f mu g (r - alpha)): the previewed limit speeds are all equal, so the nearest (D = 0) sets
+    it, with or without the lead."""
+    radius, half_width, margin, fraction = 60.0, 6.0, 1.5, 0.9
+    bank = ring_bank(radius, half_width)
+    params = race_car(downforce_coef_kgpm=0.0, drag_coef_kgpm=0.0, rolling_resistance_coef=0.0)
+    line = dict(line="min_curvature", line_margin_m=margin, reference_grip_fraction=fraction, reference_lead_s=0.5)
+    ap = Autopilot(bank, params, AutopilotParams(**line))
+    alpha = float(ap.line_offset_m[0, 0])
+    assert 1.0 < abs(alpha) <= half_width - margin + 1e-6
+    road = torch.zeros(5, dtype=torch.long)
+    s = torch.tensor([0.0, 3.0, 100.0, 201.0, 377.0])
+    x, y = ap.line_point(road, s)
+    np.testing.assert_allclose(torch.hypot(x, y).numpy(), radius - alpha, rtol=1e-3)
+    centre_x, centre_y = Autopilot(bank, params).line_point(road, s)
+    np.testing.assert_allclose(torch.hypot(centre_x, centre_y).numpy(), radius, rtol=1e-3)
+    limit = math.sqrt(fraction * 1.7 * GRAVITY_MPS2 * (radius - alpha))
+    vertex = torch.tensor([0, 1, 50, 100, 180])
+    np.testing.assert_allclose(ap.speed_limit_ahead(road, vertex).numpy(), limit, rtol=3e-3)
+    np.testing.assert_allclose(ap.speed_limit_ahead(road, vertex, torch.full((5,), 30.0)).numpy(), limit, rtol=3e-3)
+
+
+def test_the_reference_lead_brings_the_braking_point_forward():
+    """A stadium's straight before its turn: the speed limit is sqrt(v_turn^2 + 2 a D) with the
+    distance D to the turn shortened by lead x speed, so the lead lowers it on the straight."""
+    straight, radius, ds = 400.0, 40.0, 2.0
+    along = np.arange(0.0, straight, ds)
+    n_arc = round(math.pi * radius / ds)
+    arc = -math.pi / 2 + math.pi * np.arange(n_arc) / n_arc
+    xy = np.concatenate(
+        [
+            np.stack([along, np.full_like(along, -radius)], 1),
+            np.stack([straight + radius * np.cos(arc), radius * np.sin(arc)], 1),
+            np.stack([straight - along, np.full_like(along, radius)], 1),
+            np.stack([-radius * np.cos(arc), -radius * np.sin(arc)], 1),
+        ]
+    )
+    bank = RoadBank.from_polylines([(xy, np.full(len(xy), 6.0), np.full(len(xy), 6.0), True)])
+    params = race_car()
+    base = dict(reference_grip_fraction=1.0, brake_decel_mps2=10.0, preview_m=200.0, preview_points=100)
+    plain = Autopilot(bank, params, AutopilotParams(**base))
+    led = Autopilot(bank, params, AutopilotParams(**base, reference_lead_s=1.0))
+    road, vertex, speed = torch.zeros(1, dtype=torch.long), torch.tensor([150]), torch.tensor([60.0])
+    assert float(led.speed_limit_ahead(road, vertex, speed)) < float(plain.speed_limit_ahead(road, vertex, speed))
+    assert float(led.speed_limit_ahead(road, vertex)) == pytest.approx(float(plain.speed_limit_ahead(road, vertex)))
+
+
+def test_an_unknown_race_expert_is_named():
+    from codriver.collectors.humans.experts import AutopilotExpert
+
+    env = make_env("race", batch_size=1, track="sprint", expert="fastest")
+    with pytest.raises(ValueError, match="env.expert='fastest'"):
+        AutopilotExpert(env)

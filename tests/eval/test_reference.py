@@ -13,12 +13,13 @@ import torch
 from scipy.spatial import cKDTree
 
 from codriver.envs.factory import make_env
-from codriver.envs.roads import Polyline, polyline_geometry, resample_polyline
+from codriver.envs.roads import Polyline, RoadBank, polyline_geometry, resample_polyline
 from codriver.envs.tracks import track_bank
 from codriver.envs.vehicle import GRAVITY_MPS2, race_car, road_car
 from codriver.eval.metrics import add_lap_time_ratio
 from codriver.eval.reference import (
     CAR_WIDTH_M,
+    bank_line_references,
     env_reference_lap_time_s,
     main,
     reference_lap,
@@ -191,6 +192,54 @@ def test_a_bank_road_and_its_csv_give_the_same_lap(tmp_path):
     assert reference_lap(bank[1:2]).lap_time_s == pytest.approx(by_name.lap_time_s, rel=1e-5)
     assert reference_lap(bank.polyline(1)).lap_time_s == pytest.approx(by_name.lap_time_s, rel=1e-5)
     assert reference_lap("club", road_car()).lap_time_s > 1.2 * by_name.lap_time_s
+
+
+def test_bank_line_references_on_rings_drive_each_line_at_the_reduced_grip_speed():
+    """Counter-clockwise rings of radius r: by symmetry the minimum-curvature offset alpha is the same
+    at every vertex and within the margins, and the line (a circle of radius r - alpha: positive
+    offsets point left, inward) is driven at sqrt(f mu g (r - alpha)) by the point mass with friction
+    f mu (no downforce, drag or rolling); the centre line keeps offset 0 and sqrt(f mu g r)."""
+    radii, half_width, margin, fraction = (50.0, 100.0), 6.0, 1.5, 0.8
+    bank = RoadBank.from_polylines([circle(r, half_width) for r in radii])
+    params = race_car(downforce_coef_kgpm=0.0, **NO_RESISTANCE)
+    offset, speed = bank_line_references(bank, params, "min_curvature", grip_fraction=fraction, margin_m=margin)
+    centre_offset, centre_speed = bank_line_references(bank, params, "centre", grip_fraction=fraction)
+    for r, ring in enumerate(radii):
+        n = int(bank.n_points[r])
+        alpha = offset[r, :n]
+        np.testing.assert_allclose(alpha, alpha[0], atol=1e-4)
+        assert abs(alpha[0]) <= half_width - margin + 1e-6
+        np.testing.assert_allclose(speed[r, :n], np.sqrt(fraction * 1.7 * G * (ring - alpha)), rtol=2e-3)
+        assert (speed[r, n:] == speed[r, n - 1]).all() and (offset[r, n:] == offset[r, n - 1]).all()
+        assert (centre_offset[r] == 0).all()
+        np.testing.assert_allclose(centre_speed[r, :n], math.sqrt(fraction * 1.7 * G * ring), rtol=2e-3)
+
+
+def test_bank_line_references_lap_as_the_reference_lap_of_the_same_line():
+    """The limit speeds on the bank's own vertices give the lap time ``reference_lap`` gives on the
+    splined, resampled line (within the resampling's difference)."""
+    bank = track_bank("grand_prix")
+    offset, speed = bank_line_references(bank, race_car(), "min_curvature")
+    n = int(bank.n_points[0])
+    xy = np.asarray(bank.polyline(0).xy)
+    tangent = polyline_geometry(xy, True)["tangent_rad"]
+    line = xy + offset[0, :n, None] * np.stack([-np.sin(tangent), np.cos(tangent)], 1)
+    seg = np.linalg.norm(np.roll(line, -1, 0) - line, axis=1)
+    lap_s = float((2 * seg / (speed[0, :n] + np.roll(speed[0, :n], -1))).sum())
+    assert lap_s == pytest.approx(reference_lap("grand_prix", line="min_curvature").lap_time_s, rel=0.01)
+    assert lap_s < 0.97 * reference_lap("grand_prix").lap_time_s
+
+
+def test_bank_line_references_reject_open_roads_and_bad_fractions():
+    ring = RoadBank.from_polylines([circle(50.0)])
+    with pytest.raises(ValueError, match="grip_fraction must be in"):
+        bank_line_references(ring, race_car(), grip_fraction=1.5)
+    with pytest.raises(ValueError, match="line='fast'"):
+        bank_line_references(ring, race_car(), "fast")
+    xy = np.stack([np.arange(50) * 2.0, np.zeros(50)], 1)
+    straight = RoadBank.from_polylines([(xy, np.full(50, 4.0), np.full(50, 4.0), False)])
+    with pytest.raises(ValueError, match="needs closed roads"):
+        bank_line_references(straight, race_car())
 
 
 def test_bad_input_is_named():

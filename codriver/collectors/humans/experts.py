@@ -17,7 +17,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from codriver.collectors.humans.base import Expert
 from codriver.collectors.humans.simulated import AnyTrigger, StateTrigger
-from codriver.envs.autopilot import RACE_EXPERT, AutopilotParams, AutopilotPolicy
+from codriver.envs.autopilot import RACE_EXPERTS, AutopilotParams, AutopilotPolicy
 from codriver.envs.lane_expert import LaneExpert
 from codriver.keys import ACTION, EXPERT_ACTION, INFO, OBSERVATION
 
@@ -30,14 +30,15 @@ class AutopilotExpert:
     Args:
         env: a ``DrivingEnv`` (or a TransformedEnv around one).
         params: the autopilot's gains and band; by default the TOR scenario's own autopilot, and
-            ``RACE_EXPERT`` (race speeds) for the race scenario.
+            for the race scenario the one its config's ``expert`` names in ``RACE_EXPERTS``
+            (``RACE_EXPERT`` by default, race speeds on the centre line).
     """
 
     def __init__(self, env, params: AutopilotParams | None = None) -> None:
         base = getattr(env, "base_env", env)
         if params is None:
             own = getattr(base.scenario, "autopilot", None)
-            params = RACE_EXPERT if own is None else own.ap
+            params = race_expert_params(base.scenario.cfg) if own is None else own.ap
         self.env = base
         self.policy = AutopilotPolicy(base, params)
 
@@ -57,6 +58,14 @@ class AutopilotExpert:
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
+
+
+def race_expert_params(cfg) -> AutopilotParams:
+    """The ``RACE_EXPERTS`` entry named by a race config's ``expert`` (``RACE_EXPERT`` where it has none)."""
+    name = getattr(cfg, "expert", "autopilot")
+    if name not in RACE_EXPERTS:
+        raise ValueError(f"env.expert={name!r}: choose one of {sorted(RACE_EXPERTS)}")
+    return RACE_EXPERTS[name]
 
 
 SCENARIO_EXPERTS = {"race": AutopilotExpert, "tor": AutopilotExpert, "overtake": LaneExpert, "lane_change": LaneExpert}
