@@ -107,3 +107,7 @@ def test_tiny_run_reports_both_sides(tmp_path, monkeypatch):
     ratios = [a / b for a, b in zip(case["codriver"]["slices"]["slice_rates"], case["sb3"]["slices"]["slice_rates"])]
     assert case["ratio"] == pytest.approx(sorted(ratios)[0] / 2 + sorted(ratios)[1] / 2, abs=0.006)
     assert calls == [], "the benchmark times the loop without evaluations"
+    floor = case["floor"]
+    assert len(floor["update_s"]) >= 2 and 0 < case["update_floor_ms"] < case["codriver"]["ms_per_iteration"]["update"]
+    sb3_ms, env_ms = case["sb3"]["ms_per_iteration"]["total"], case["codriver"]["ms_per_iteration"]["torch_env"]
+    assert case["ratio_bound"] == pytest.approx(sb3_ms / (env_ms + case["update_floor_ms"]), abs=0.01)
