@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 from typing import Dict, List, Optional
 
 from codriver.envs.actions import ACTION_LAYOUTS
+from codriver.envs.autopilot import RACE_EXPERTS
 from codriver.envs.lanes import LANE_WIDTH_RANGE_M, MAX_LANES, ROAD_SHAPES
 from codriver.envs.traffic.config import TrafficConfig
 
@@ -264,6 +265,8 @@ def validate_config(cfg: ScenarioConfig) -> None:
                 f"start_speed_min_mps must be null or in [0, start_speed_mps={cfg.start_speed_mps}], "
                 f"got {cfg.start_speed_min_mps}"
             )
+        if cfg.expert not in RACE_EXPERTS:
+            raise ValueError(f"expert must be one of {sorted(RACE_EXPERTS)}, got {cfg.expert!r}")
         _check_min_max(cfg, "circuit_anchors", "min >= 3", lambda lo, hi: lo >= 3)
         _check_min_max(cfg, "circuit_width_m", "min > 0", lambda lo, hi: lo > 0)
         if not 0.0 <= cfg.circuit_hairpin_probability < 1.0:

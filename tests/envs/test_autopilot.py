@@ -166,8 +166,5 @@ def test_the_reference_lead_brings_the_braking_point_forward():
 
 
 def test_an_unknown_race_expert_is_named():
-    from codriver.collectors.humans.experts import AutopilotExpert
-
-    env = make_env("race", batch_size=1, track="sprint", expert="fastest")
-    with pytest.raises(ValueError, match="env.expert='fastest'"):
-        AutopilotExpert(env)
+    with pytest.raises(ValueError, match="expert must be one of .*'racing_line'.*, got 'fastest'"):
+        make_env("race", batch_size=1, track="sprint", expert="fastest")

@@ -38,7 +38,7 @@ class AutopilotExpert:
         base = getattr(env, "base_env", env)
         if params is None:
             own = getattr(base.scenario, "autopilot", None)
-            params = race_expert_params(base.scenario.cfg) if own is None else own.ap
+            params = RACE_EXPERTS[base.scenario.cfg.expert] if own is None else own.ap
         self.env = base
         self.policy = AutopilotPolicy(base, params)
 
@@ -58,14 +58,6 @@ class AutopilotExpert:
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
         self.policy.throttle_on = state["throttle_on"].to(self.policy.throttle_on.device)
-
-
-def race_expert_params(cfg) -> AutopilotParams:
-    """The ``RACE_EXPERTS`` entry named by a race config's ``expert`` (``RACE_EXPERT`` where it has none)."""
-    name = getattr(cfg, "expert", "autopilot")
-    if name not in RACE_EXPERTS:
-        raise ValueError(f"env.expert={name!r}: choose one of {sorted(RACE_EXPERTS)}")
-    return RACE_EXPERTS[name]
 
 
 SCENARIO_EXPERTS = {"race": AutopilotExpert, "tor": AutopilotExpert, "overtake": LaneExpert, "lane_change": LaneExpert}
