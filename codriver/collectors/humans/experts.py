@@ -38,7 +38,7 @@ class AutopilotExpert:
         base = getattr(env, "base_env", env)
         if params is None:
             own = getattr(base.scenario, "autopilot", None)
-            params = RACE_EXPERTS[base.scenario.cfg.expert] if own is None else own.ap
+            params = RACE_EXPERTS[getattr(base.scenario.cfg, "expert", "autopilot")] if own is None else own.ap
         self.env = base
         self.policy = AutopilotPolicy(base, params)
 
