@@ -15,6 +15,7 @@ takes seconds to recover and leaves the car without rear grip in the next corner
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -86,18 +87,11 @@ RACE_EXPERT = AutopilotParams(
 )
 """The autopilot adapted to race speeds (a simple expert for the race scenario)."""
 
-RACE_LINE_EXPERT = AutopilotParams(
-    lookahead_m=8.0,
-    lookahead_time_s=0.35,
+RACE_LINE_EXPERT = dataclasses.replace(
+    RACE_EXPERT,
     speed_min_mps=148.0,
     speed_max_mps=150.0,
-    throttle_gain_per_mps=0.5,
-    brake_decel_mps2=6.0,
-    brake_gain_per_mps=0.5,
-    preview_m=320.0,
-    preview_points=40,
     traction_slip=0.2,
-    grip_fraction=0.9,
     line="min_curvature",
     reference_grip_fraction=0.9,
     reference_lead_s=0.3,

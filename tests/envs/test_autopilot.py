@@ -9,6 +9,7 @@ import torch
 from codriver.envs import make_env
 from codriver.envs.autopilot import Autopilot, AutopilotParams, AutopilotPolicy
 from codriver.envs.roads import RoadBank
+from codriver.envs.tracks import track_bank
 from codriver.envs.vehicle import GRAVITY_MPS2, VehicleState, race_car, road_car
 
 
@@ -140,29 +141,18 @@ def test_the_racing_line_autopilot_aims_at_its_line_at_the_limit_speed_of_the_ri
     np.testing.assert_allclose(ap.speed_limit_ahead(road, vertex, torch.full((5,), 30.0)).numpy(), limit, rtol=3e-3)
 
 
-def test_the_reference_lead_brings_the_braking_point_forward():
-    """A stadium's straight before its turn: the speed limit is sqrt(v_turn^2 + 2 a D) with the
-    distance D to the turn shortened by lead x speed, so the lead lowers it on the straight."""
-    straight, radius, ds = 400.0, 40.0, 2.0
-    along = np.arange(0.0, straight, ds)
-    n_arc = round(math.pi * radius / ds)
-    arc = -math.pi / 2 + math.pi * np.arange(n_arc) / n_arc
-    xy = np.concatenate(
-        [
-            np.stack([along, np.full_like(along, -radius)], 1),
-            np.stack([straight + radius * np.cos(arc), radius * np.sin(arc)], 1),
-            np.stack([straight - along, np.full_like(along, radius)], 1),
-            np.stack([-radius * np.cos(arc), -radius * np.sin(arc)], 1),
-        ]
-    )
-    bank = RoadBank.from_polylines([(xy, np.full(len(xy), 6.0), np.full(len(xy), 6.0), True)])
-    params = race_car()
-    base = dict(reference_grip_fraction=1.0, brake_decel_mps2=10.0, preview_m=200.0, preview_points=100)
+def test_the_reference_lead_brings_the_braking_points_forward():
+    """min_k sqrt(v_k^2 + 2 a max(D_k - lead v, 0)) is at most the limit without the lead at every
+    vertex of a circuit, lower before some corners, and the same when no speed is given."""
+    bank, params = track_bank("grand_prix"), race_car()
+    base = dict(reference_grip_fraction=1.0, brake_decel_mps2=10.0)
     plain = Autopilot(bank, params, AutopilotParams(**base))
     led = Autopilot(bank, params, AutopilotParams(**base, reference_lead_s=1.0))
-    road, vertex, speed = torch.zeros(1, dtype=torch.long), torch.tensor([150]), torch.tensor([60.0])
-    assert float(led.speed_limit_ahead(road, vertex, speed)) < float(plain.speed_limit_ahead(road, vertex, speed))
-    assert float(led.speed_limit_ahead(road, vertex)) == pytest.approx(float(plain.speed_limit_ahead(road, vertex)))
+    vertex = torch.arange(int(bank.n_points[0]))
+    road, speed = torch.zeros_like(vertex), torch.full(vertex.shape, 60.0)
+    without, with_lead = plain.speed_limit_ahead(road, vertex, speed), led.speed_limit_ahead(road, vertex, speed)
+    assert (with_lead <= without + 1e-4).all() and (with_lead < without - 1.0).any()
+    assert torch.equal(led.speed_limit_ahead(road, vertex), plain.speed_limit_ahead(road, vertex))
 
 
 def test_an_unknown_race_expert_is_named():
