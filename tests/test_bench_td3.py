@@ -146,3 +146,6 @@ def test_tiny_run_reports_both_sides_at_the_same_update_to_data_ratio(tmp_path, 
     ratios = [a / b for a, b in zip(codriver["slices"]["slice_rates"], sb3["slices"]["slice_rates"])]
     assert case["ratio"] == pytest.approx(sum(ratios) / 2, abs=0.006)
     assert calls == [], "the benchmark times the loop without evaluations"
+    assert 0 < case["update_floor_ms"] < codriver["ms_per_iteration"]["gradient_steps"]
+    sb3_ms, env_ms = sb3["ms_per_iteration"]["total"], codriver["ms_per_iteration"]["torch_env"]
+    assert case["ratio_bound"] == pytest.approx(sb3_ms / (env_ms + case["update_floor_ms"]), abs=0.01)

@@ -153,6 +153,65 @@ class Side:
         """Release the side's env and workers."""
 
 
+class FloorSide(Side):
+    """The arithmetic any implementation of a matched update must do, as a side of its own in the
+    interleaved rounds: ``passes()`` runs one iteration's forward and backward passes of plain MLPs
+    of the trained networks' sizes (no distributions, loss terms, optimiser or replay around them);
+    its one part is ``update``. Its time per iteration is a case's ``update_floor_ms`` and
+    ``ratio_bound`` = SB3's iteration / (codriver's env + the floor) is the highest ratio a codriver
+    loop stepping the same env could reach with a free collection and an update at the floor
+    (``add_floor``)."""
+
+    def __init__(self, frames_per_iteration: int):
+        self.result = SideResult(frames_per_iteration)
+
+    def passes(self) -> None:
+        raise NotImplementedError
+
+    def warmup(self, iterations: int = 1) -> None:
+        """One untimed iteration at most: a loop side's warm-up may also fill a replay buffer."""
+        super().warmup(min(iterations, 1))
+
+    def __call__(self) -> int:
+        t0 = time.perf_counter()
+        self.passes()
+        self.result.add(update=time.perf_counter() - t0)
+        return self.result.frames_per_iteration
+
+    def breakdown_ms(self) -> dict[str, float]:
+        update = 1e3 * self.result.mean_s()["update"]
+        return {"update": update, "total": update}
+
+
+def floor_mlp(net, in_features: int, out_features: int, cells: list[int], device: str) -> torch.nn.Module:
+    """A plain MLP ``in -> cells -> out`` with ``net``'s (a ``network`` config) activation."""
+    from codriver.networks import NetworkSpec
+
+    spec = NetworkSpec(actor=list(cells), critic=list(cells), activation=net.activation, orthogonal_init=False)
+    return spec.mlp(in_features, out_features, spec.actor, 1.0).to(device)
+
+
+def add_floor(case: dict) -> None:
+    """A case's ``update_floor_ms`` and ``ratio_bound`` (``FloorSide``) from its sides' summaries."""
+    floor_ms = case["floor"]["ms_per_iteration"]["update"]
+    env_ms = case["codriver"]["ms_per_iteration"]["torch_env"]
+    case["update_floor_ms"] = round(floor_ms, 1)
+    case["ratio_bound"] = round(case["sb3"]["ms_per_iteration"]["total"] / (env_ms + floor_ms), 2)
+
+
+def floor_line(num_envs: int, summary: dict) -> str:
+    return f"B={num_envs:>5}    floor: the networks' forward and backward passes {summary['fps']:>9.0f} frames/s"
+
+
+def print_floors(report: dict) -> None:
+    for case in report["cases"].values():
+        print(
+            f"B={case['num_envs']}: update floor {case['update_floor_ms']:.0f} ms per iteration (the networks' "
+            f"forward and backward passes alone); ratio bound {case['ratio_bound']:.2f} (SB3's iteration / "
+            "codriver's env + floor)"
+        )
+
+
 class TrainerSide(Side):
     """codriver's loop of ``cfg``: its ``Trainer``, its ``batches()`` and a timer on its env's step."""
 
@@ -255,16 +314,20 @@ def run_cases(
 ) -> dict:
     """Every batch size of ``args.num_envs``: its config, its sides (warmed up for ``warmup_of(cfg)``
     iterations, by default ``args.warmup``) in interleaved rounds, a printed ``line`` per side; the
-    report holds per case ``case_of(cfg)``, both sides' summaries and the median ratio."""
+    report holds per case ``case_of(cfg)``, the sides' summaries and the median ratio, and with a
+    ``floor`` side (``FloorSide``) its ``update_floor_ms`` and ``ratio_bound``."""
     torch.set_num_threads(args.threads)
     report = base_report(args)
     for num_envs in args.num_envs:
         cfg = config_of(num_envs)
         warmup = args.warmup if warmup_of is None else warmup_of(cfg)
         sides, slices = run_sides(lambda run_dir, cfg=cfg: sides_of(cfg, run_dir), warmup, args.rounds, args.slice_s)
-        summaries = {name: side.result.summary(slices, name, breakdown_ms(side)) for name, side in sides.items()}
-        for name in sides:
-            print(line(name, num_envs, summaries[name]), flush=True)
+        summaries = {
+            name: side.result.summary(slices, name, side.breakdown_ms() if name == "floor" else breakdown_ms(side))
+            for name, side in sides.items()
+        }
+        for name, summary in summaries.items():
+            print(floor_line(num_envs, summary) if name == "floor" else line(name, num_envs, summary), flush=True)
         report["cases"][str(num_envs)] = {
             "num_envs": num_envs,
             "frames_per_iteration": num_envs * args.steps,
@@ -272,6 +335,8 @@ def run_cases(
             **summaries,
             "ratio": ratio(slices),
         }
+        if "floor" in sides:
+            add_floor(report["cases"][str(num_envs)])
     return report
 
 

@@ -40,13 +40,9 @@ threads on a shared 2-core machine slowed both sides several-fold and unevenly).
 "foreign cores" is the median load other processes put on the machine during a side's slices.
 ``--json FILE`` writes every figure.
 
-A third side, ``floor``, times in the same rounds only the arithmetic that any implementation of
-the matched update must do: per iteration, ``epochs`` x (B x T / minibatch) forward and backward
-passes of MLPs of the actor's and critic's sizes on a minibatch of observations (no distribution,
-loss terms, optimiser or Python loop around them). ``update_floor_ms`` is its time per iteration, and
-``ratio_bound`` = SB3's milliseconds per iteration / (codriver's env milliseconds + the floor): the
-highest ratio a codriver loop stepping the same env could reach with a free collection and an update
-at the floor.
+A third side, ``floor`` (``NetworkFloorSide``, a ``loop.FloorSide``), times in the same rounds only
+the forward and backward passes of the actor's and critic's MLPs over one iteration's minibatches;
+its ``update_floor_ms`` and ``ratio_bound`` say how far any loop around those networks could go.
 """
 
 from __future__ import annotations
@@ -54,25 +50,28 @@ from __future__ import annotations
 import argparse
 import time
 
+import torch
 from omegaconf import DictConfig
 
 from codriver.bench.loop import (
     COLLECTOR_FRAMES,
     CallTimer,
+    FloorSide,
     SB3LoopSide,
-    Side,
     SideResult,
     TrainerSide,
     add_common_arguments,
     cli,
     compose_train,
+    floor_mlp,
     line_of,
     positive,
+    print_floors,
     print_tables,
     run_cases,
     write_json,
 )
-from codriver.networks import ACTIVATIONS, NetworkSpec
+from codriver.networks import ACTIVATIONS
 
 
 def train_config(
@@ -215,48 +214,23 @@ class SB3Side(SB3LoopSide):
         return self.result.frames_per_iteration
 
 
-class NetworkFloorSide(Side):
-    """One iteration's forward and backward passes of plain MLPs of ``cfg.network``'s actor and
-    critic sizes (the actor's output loc and scale, the critic's one value) on random minibatches
-    of ``obs_dim`` observations: ``algo.epochs`` x (B x T / ``algo.minibatch_size``) of them."""
+class NetworkFloorSide(FloorSide):
+    """PPO's floor: ``algo.epochs`` x (B x T / ``algo.minibatch_size``) forward and backward passes of
+    MLPs of ``cfg.network``'s actor (out: loc and scale) and critic (out: one value) sizes on a
+    minibatch of ``obs_dim`` random observations."""
 
     def __init__(self, cfg: DictConfig, obs_dim: int, action_dim: int):
-        import torch
-
-        net = NetworkSpec(
-            actor=list(cfg.network.actor), critic=list(cfg.network.critic), activation=cfg.network.activation
-        )
-        self.actor = net.mlp(obs_dim, 2 * action_dim, net.actor, 1.0)
-        self.critic = net.mlp(obs_dim, 1, net.critic, 1.0)
-        self.observations = torch.randn(cfg.algo.minibatch_size, obs_dim, device=cfg.device)
-        self.actor.to(cfg.device)
-        self.critic.to(cfg.device)
         frames = cfg.collector.num_envs * cfg.collector.steps_per_env
-        self.passes = cfg.algo.epochs * (frames // cfg.algo.minibatch_size)
-        self.result = SideResult(frames)
+        super().__init__(frames)
+        net = cfg.network
+        self.actor = floor_mlp(net, obs_dim, 2 * action_dim, list(net.actor), cfg.device)
+        self.critic = floor_mlp(net, obs_dim, 1, list(net.critic), cfg.device)
+        self.observations = torch.randn(cfg.algo.minibatch_size, obs_dim, device=cfg.device)
+        self.passes_per_iteration = cfg.algo.epochs * (frames // cfg.algo.minibatch_size)
 
-    def __call__(self) -> int:
-        t0 = time.perf_counter()
-        for _ in range(self.passes):
+    def passes(self) -> None:
+        for _ in range(self.passes_per_iteration):
             (self.actor(self.observations).sum() + self.critic(self.observations).sum()).backward()
-        self.result.add(update=time.perf_counter() - t0)
-        return self.result.frames_per_iteration
-
-
-def side_breakdown_ms(side: Side) -> dict[str, float]:
-    """``breakdown_ms`` of a loop side; the floor's one part, its update."""
-    if isinstance(side, NetworkFloorSide):
-        update = 1e3 * side.result.mean_s()["update"]
-        return {"update": update, "total": update}
-    return breakdown_ms(side.result)
-
-
-def add_floor(case: dict) -> None:
-    """``update_floor_ms`` and ``ratio_bound`` of one case of the report (module docstring)."""
-    floor_ms = case["floor"]["ms_per_iteration"]["update"]
-    env_ms = case["codriver"]["ms_per_iteration"]["torch_env"]
-    case["update_floor_ms"] = round(floor_ms, 1)
-    case["ratio_bound"] = round(case["sb3"]["ms_per_iteration"]["total"] / (env_ms + floor_ms), 2)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -291,12 +265,10 @@ def run(args: argparse.Namespace) -> dict:
         args,
         config_of,
         sides_of,
-        side_breakdown_ms,
+        lambda side: breakdown_ms(side.result),
         _line,
         case_of,
     )
-    for case in report["cases"].values():
-        add_floor(case)
     print_table(report)
     write_json(report, args.json)
     return report
@@ -304,8 +276,6 @@ def run(args: argparse.Namespace) -> dict:
 
 def _line(side: str, num_envs: int, summary: dict) -> str:
     ms = summary["ms_per_iteration"]
-    if side == "floor":
-        return f"B={num_envs:>5}    floor: the networks' forward and backward passes {ms['update']:.0f} ms an iteration"
     return line_of(
         side,
         num_envs,
@@ -318,12 +288,7 @@ def _line(side: str, num_envs: int, summary: dict) -> str:
 def print_table(report: dict) -> None:
     columns = {"minibatch": lambda case: str(case["minibatch_size"]), "epochs": lambda case: str(case["epochs"])}
     print_tables(report, columns, PARTS, "")
-    for case in report["cases"].values():
-        print(
-            f"B={case['num_envs']}: update floor {case['update_floor_ms']:.0f} ms per iteration (the networks' forward "
-            f"and backward passes alone); ratio bound {case['ratio_bound']:.2f} (SB3's iteration / codriver's env "
-            "+ floor)"
-        )
+    print_floors(report)
 
 
 HELP = "PPO frames/s (collection + updates) of codriver-train vs Stable-Baselines3 PPO on the same env"

@@ -47,7 +47,9 @@ replay buffer's add (SB3's at every step of the collection, codriver's at the up
 the backward passes (``torch.autograd.backward``), the optimiser steps, the target updates, and
 the rest of the gradient steps (the losses' forward passes: for codriver also ``critic_loss`` and
 ``actor_loss`` apart). Options ``--threads`` and the printed foreign load as in ``codriver-bench ppo``;
-``--json FILE`` writes every figure.
+``--json FILE`` writes every figure. A third side, ``floor`` (``TD3FloorSide``, a ``loop.FloorSide``),
+times in the same rounds only the networks' forward and backward passes of the gradient steps, for
+the case's ``update_floor_ms`` and ``ratio_bound``.
 """
 
 from __future__ import annotations
@@ -62,13 +64,16 @@ from omegaconf import DictConfig
 
 from codriver.bench.loop import (
     CallTimer,
+    FloorSide,
     SB3LoopSide,
     SideResult,
     TrainerSide,
     add_common_arguments,
     cli,
     compose_train,
+    floor_mlp,
     line_of,
+    print_floors,
     print_tables,
     run_cases,
     write_json,
@@ -260,6 +265,36 @@ class SB3Side(SB3LoopSide):
         return self.result.frames_per_iteration
 
 
+class TD3FloorSide(FloorSide):
+    """TD3's floor: per gradient step (``algo.updates_per_batch`` of them) the target action and the
+    two target critics on the next observations without gradients, both critics' forward and
+    backward passes, and every ``policy_delay``-th step the actor's through the first critic: plain
+    MLPs of ``cfg.network``'s sizes on a minibatch of ``algo.batch_size`` random rows."""
+
+    def __init__(self, cfg: DictConfig, obs_dim: int, action_dim: int):
+        super().__init__(cfg.collector.num_envs * cfg.collector.steps_per_env)
+        net, algo = cfg.network, cfg.algo
+        actor_cells, critic_cells = list(net.shared) + list(net.actor), list(net.shared) + list(net.critic)
+        self.actor = floor_mlp(net, obs_dim, action_dim, actor_cells, cfg.device)
+        self.actor_target = floor_mlp(net, obs_dim, action_dim, actor_cells, cfg.device)
+        self.critics = [floor_mlp(net, obs_dim + action_dim, 1, critic_cells, cfg.device) for _ in range(4)]
+        self.observations = torch.randn(algo.batch_size, obs_dim, device=cfg.device)
+        self.next_observations = torch.randn(algo.batch_size, obs_dim, device=cfg.device)
+        self.actions = torch.rand(algo.batch_size, action_dim, device=cfg.device) * 2 - 1
+        self.updates, self.policy_delay = algo.updates_per_batch, algo.policy_delay
+
+    def passes(self) -> None:
+        q1, q2, q1_target, q2_target = self.critics
+        for step in range(self.updates):
+            with torch.no_grad():
+                after = torch.cat([self.next_observations, torch.tanh(self.actor_target(self.next_observations))], -1)
+                torch.minimum(q1_target(after), q2_target(after))
+            taken = torch.cat([self.observations, self.actions], -1)
+            (q1(taken).sum() + q2(taken).sum()).backward()
+            if step % self.policy_delay == 0:
+                q1(torch.cat([self.observations, torch.tanh(self.actor(self.observations))], -1)).sum().backward()
+
+
 def run(args: argparse.Namespace) -> dict:
     """Run the benchmark of parsed ``args``, print the tables, write ``--json``; returns the report."""
 
@@ -280,12 +315,17 @@ def run(args: argparse.Namespace) -> dict:
             },
         }
 
+    def sides_of(cfg: DictConfig, run_dir: str) -> dict:
+        codriver = CodriverSide(cfg, run_dir)
+        floor = TD3FloorSide(cfg, codriver.trainer.obs_dim, codriver.trainer.action_spec.shape[-1])
+        return {"codriver": codriver, "sb3": SB3Side(cfg), "floor": floor}
+
     report = run_cases(
         args,
         lambda num_envs: train_config(
             num_envs, args.steps, compile_env=args.compile, device=args.device, overrides=args.overrides
         ),
-        lambda cfg, run_dir: {"codriver": CodriverSide(cfg, run_dir), "sb3": SB3Side(cfg)},
+        sides_of,
         lambda side: breakdown_ms(side.result, side.replay_add_in_update),
         _line,
         case_of,
@@ -316,6 +356,7 @@ def print_table(report: dict) -> None:
         "UTD": lambda case: f"{case['update_to_data']:.4f}",
     }
     print_tables(report, columns, PARTS, ", at the same update-to-data ratio")
+    print_floors(report)
 
 
 HELP = "TD3 frames/s (collection + updates) of codriver-train vs Stable-Baselines3 TD3 on the same env, same UTD"
