@@ -54,9 +54,10 @@ def test_a_batch_equals_batch_one_envs(scenario):
         obs_b.append(batch.step(obs_b[-1].set("action", actions[t]))["next"])
         for i, env in enumerate(singles):
             obs_s[i].append(env.step(obs_s[i][-1].set("action", actions[t, i : i + 1]))["next"])
-    for i in range(3):
+    for i in range(3):  # equal to float rounding: a batch's SIMD kernels may sum in another order than one slot's
         for t in range(31):
-            assert torch.equal(obs_b[t]["observation"][i], obs_s[i][t]["observation"][0]), (i, t)
+            batched, single = obs_b[t]["observation"][i], obs_s[i][t]["observation"][0]
+            torch.testing.assert_close(batched, single, rtol=1e-6, atol=1e-6, msg=f"slot {i}, step {t}")
 
 
 @pytest.mark.parametrize("scenario", ["overtake", "lane_change"])
