@@ -94,7 +94,7 @@ RACE_LINE_EXPERT = dataclasses.replace(
     traction_slip=0.2,
     line="min_curvature",
     reference_grip_fraction=0.9,
-    reference_lead_s=0.3,
+    reference_lead_s=0.6,
 )
 """A limit-aware race expert: the racing line at the speeds of the car's limit lap on it with 10 % of
 the friction held back (docs/results.md has its laps of the real circuits)."""
