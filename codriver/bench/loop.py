@@ -187,8 +187,8 @@ def floor_mlp(net, in_features: int, out_features: int, cells: list[int], device
     """A plain MLP ``in -> cells -> out`` with ``net``'s (a ``network`` config) activation."""
     from codriver.networks import NetworkSpec
 
-    spec = NetworkSpec(actor=list(cells), critic=list(cells), activation=net.activation, orthogonal_init=False)
-    return spec.mlp(in_features, out_features, spec.actor, 1.0).to(device)
+    spec = NetworkSpec(activation=net.activation, orthogonal_init=False)
+    return spec.mlp(in_features, out_features, list(cells), 1.0).to(device)
 
 
 def add_floor(case: dict) -> None:
@@ -323,7 +323,9 @@ def run_cases(
         warmup = args.warmup if warmup_of is None else warmup_of(cfg)
         sides, slices = run_sides(lambda run_dir, cfg=cfg: sides_of(cfg, run_dir), warmup, args.rounds, args.slice_s)
         summaries = {
-            name: side.result.summary(slices, name, side.breakdown_ms() if name == "floor" else breakdown_ms(side))
+            name: side.result.summary(
+                slices, name, side.breakdown_ms() if isinstance(side, FloorSide) else breakdown_ms(side)
+            )
             for name, side in sides.items()
         }
         for name, summary in summaries.items():

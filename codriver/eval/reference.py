@@ -28,6 +28,7 @@ real car of these parameters does not quite reach.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import sys
@@ -375,20 +376,30 @@ def bank_line_references(
     if not bool(bank.closed.all()):
         raise ValueError("bank_line_references needs closed roads (circuits): the limit lap is a closed lap")
     car = PointMass.of(params)
-    car = PointMass(**{**car.__dict__, "friction_mu": car.friction_mu * grip_fraction})
+    car = dataclasses.replace(car, friction_mu=car.friction_mu * grip_fraction)
     rows, width = bank.curvature_1pm.shape
     offset, speed = np.zeros((rows, width)), np.zeros((rows, width))
     for r in range(rows):
-        centre = bank.polyline(r)
-        xy = np.asarray(centre.xy, dtype=np.float64)
-        alpha = min_curvature_offsets(centre, margin_m) if line == "min_curvature" else np.zeros(len(xy))
-        geo = polyline_geometry(xy + alpha[:, None] * left_normals(xy), True)
-        seg_m = np.diff(np.append(geo["s_m"], geo["length_m"]))
-        n = len(xy)
+        road_bytes, n = _road_bytes(bank, r)
+        alpha, limit = _road_line_reference(road_bytes, n, car, line, margin_m)
         offset[r, :n], offset[r, n:] = alpha, alpha[-1]
-        speed[r, :n] = speed_profile_mps(car, geo["curvature_1pm"], seg_m)
-        speed[r, n:] = speed[r, n - 1]
+        speed[r, :n], speed[r, n:] = limit, limit[-1]
     return offset, speed
+
+
+@functools.lru_cache(maxsize=1024)
+def _road_line_reference(
+    road_bytes: bytes, n: int, car: PointMass, line: str, margin_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(offset_m [n], speed_mps [n]) of one road (``bank_line_references``), computed once per road,
+    car, line and margin (an env's recording and DAgger experts share a bank)."""
+    x, y, right, left = np.frombuffer(road_bytes, np.float64).reshape(4, n)
+    centre = Polyline(np.stack([x, y], 1), right, left, True)
+    xy = np.asarray(centre.xy, dtype=np.float64)
+    alpha = min_curvature_offsets(centre, margin_m) if line == "min_curvature" else np.zeros(n)
+    geo = polyline_geometry(xy + alpha[:, None] * left_normals(xy), True)
+    seg_m = np.diff(np.append(geo["s_m"], geo["length_m"]))
+    return alpha, speed_profile_mps(car, geo["curvature_1pm"], seg_m)
 
 
 def reference_lap(
@@ -501,12 +512,14 @@ def road_reference_lap_times_s(bank: RoadBank, car: PointMass, road_idx) -> np.n
     per road and car), or None where the bank holds an open road."""
     if not bool(bank.closed.all()):
         return None
-    times = []
-    for r in np.asarray(road_idx).reshape(-1).tolist():
-        line = bank.polyline(int(r))
-        columns = [np.asarray(line.xy)[:, 0], np.asarray(line.xy)[:, 1], line.width_right_m, line.width_left_m]
-        times.append(_road_lap_time_s(np.stack(columns).astype(np.float64).tobytes(), len(line.xy), car))
-    return np.asarray(times)
+    return np.asarray([_road_lap_time_s(*_road_bytes(bank, int(r)), car) for r in np.asarray(road_idx).reshape(-1)])
+
+
+def _road_bytes(bank: RoadBank, r: int) -> tuple[bytes, int]:
+    """(bytes of road ``r``'s x, y, right and left widths as float64 [4, n], n): a hashable key."""
+    line = bank.polyline(r)
+    columns = [np.asarray(line.xy)[:, 0], np.asarray(line.xy)[:, 1], line.width_right_m, line.width_left_m]
+    return np.stack(columns).astype(np.float64).tobytes(), len(line.xy)
 
 
 def env_reference_lap_time_s(env) -> float | None:
