@@ -191,9 +191,10 @@ def floor_mlp(net, in_features: int, out_features: int, cells: list[int], device
     return spec.mlp(in_features, out_features, list(cells), 1.0).to(device)
 
 
-def add_floor(case: dict) -> None:
-    """A case's ``update_floor_ms`` and ``ratio_bound`` (``FloorSide``) from its sides' summaries."""
-    floor_ms = case["floor"]["ms_per_iteration"]["update"]
+def add_floor(case: dict, floor: str = "floor") -> None:
+    """A case's ``update_floor_ms`` and ``ratio_bound`` from its sides' summaries (``floor``: the
+    ``FloorSide``'s name)."""
+    floor_ms = case[floor]["ms_per_iteration"]["update"]
     env_ms = case["codriver"]["ms_per_iteration"]["torch_env"]
     case["update_floor_ms"] = round(floor_ms, 1)
     case["ratio_bound"] = round(case["sb3"]["ms_per_iteration"]["total"] / (env_ms + floor_ms), 2)
@@ -322,14 +323,13 @@ def run_cases(
         cfg = config_of(num_envs)
         warmup = args.warmup if warmup_of is None else warmup_of(cfg)
         sides, slices = run_sides(lambda run_dir, cfg=cfg: sides_of(cfg, run_dir), warmup, args.rounds, args.slice_s)
+        floors = {name for name, side in sides.items() if isinstance(side, FloorSide)}
         summaries = {
-            name: side.result.summary(
-                slices, name, side.breakdown_ms() if isinstance(side, FloorSide) else breakdown_ms(side)
-            )
+            name: side.result.summary(slices, name, side.breakdown_ms() if name in floors else breakdown_ms(side))
             for name, side in sides.items()
         }
         for name, summary in summaries.items():
-            print(floor_line(num_envs, summary) if name == "floor" else line(name, num_envs, summary), flush=True)
+            print(floor_line(num_envs, summary) if name in floors else line(name, num_envs, summary), flush=True)
         report["cases"][str(num_envs)] = {
             "num_envs": num_envs,
             "frames_per_iteration": num_envs * args.steps,
@@ -337,8 +337,8 @@ def run_cases(
             **summaries,
             "ratio": ratio(slices),
         }
-        if "floor" in sides:
-            add_floor(report["cases"][str(num_envs)])
+        for name in floors:
+            add_floor(report["cases"][str(num_envs)], name)
     return report
 
 

@@ -394,8 +394,8 @@ def _road_line_reference(
     """(offset_m [n], speed_mps [n]) of one road (``bank_line_references``), computed once per road,
     car, line and margin (an env's recording and DAgger experts share a bank)."""
     x, y, right, left = np.frombuffer(road_bytes, np.float64).reshape(4, n)
-    centre = Polyline(np.stack([x, y], 1), right, left, True)
-    xy = np.asarray(centre.xy, dtype=np.float64)
+    xy = np.stack([x, y], 1)
+    centre = Polyline(xy, right, left, True)
     alpha = min_curvature_offsets(centre, margin_m) if line == "min_curvature" else np.zeros(n)
     geo = polyline_geometry(xy + alpha[:, None] * left_normals(xy), True)
     seg_m = np.diff(np.append(geo["s_m"], geo["length_m"]))
