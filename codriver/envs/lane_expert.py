@@ -20,6 +20,11 @@ Per step, on the env's own state (privileged, like ``AutopilotExpert``):
   acceptance test at ``abort_fraction`` of its margins;
 - lateral: the lateral reference moves toward the chosen lane's centre at ``lateral_speed_mps``,
   and pure pursuit steers toward the reference ``lookahead_m`` + ``lookahead_time_s`` x speed ahead.
+
+The chosen lane and the reference restart from where the car is at an episode's start and wherever
+the car is more than one lane from the chosen lane: the expert's own lane changes never get there,
+but a driver it labels (DAgger) can, and the labels then steer toward the car's own lane instead of
+one two lanes away.
 """
 
 from __future__ import annotations
@@ -108,7 +113,8 @@ class LaneExpert:
     """``expert(td) -> action [B, A]`` in the env's action layout for a traffic scenario's env (module
     docstring). It reads the env's drive and task state, so it must be called on the td of that env's
     current step, as a policy is in ``env.rollout`` and in a TorchRL ``Collector``. Its own state (the
-    chosen lane and the lateral reference) restarts in every slot whose episode has just begun.
+    chosen lane and the lateral reference) restarts in every slot whose episode has just begun and where
+    the car is more than one lane from the chosen lane (module docstring).
     ``params`` defaults to the scenario's (``LANE_EXPERT_PARAMS``)."""
 
     def __init__(self, env, params: LaneExpertParams | None = None) -> None:
@@ -216,7 +222,7 @@ class LaneExpert:
         lane = lane_of_d(drive.d_m, cfg.n_lanes, cfg.lane_width_m)
         ahead, behind = self.neighbours(drive, task.traffic)
         in_lane = (Neighbor(*(t[:, :-1] for t in found)) for found in (ahead, behind))
-        fresh = drive.steps == 0
+        fresh = (drive.steps == 0) | ((self.lane_cmd - lane).abs() > 1)
         self.ref_d_m = torch.where(fresh, drive.d_m, self.ref_d_m)
         speed = car.vx_mps
         wanted = self.decide(lane, *in_lane, speed, task.target_lane, fresh)

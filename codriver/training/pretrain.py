@@ -84,8 +84,11 @@ class PretrainTrainer(Trainer):
         return self.bc.update(self.frames)
 
 
-def bc_epoch(loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_grad_norm: float | None) -> float:
-    """One pass of ``loss_bc`` steps over the disjoint ``minibatches``; the mean loss of the pass."""
+def bc_epoch(
+    loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_grad_norm: float | None, schedule=None
+) -> float:
+    """One pass of ``loss_bc`` steps over the disjoint ``minibatches``, ``schedule`` (an lr scheduler)
+    stepped after each; the mean loss of the pass."""
     total, count = 0.0, 0
     for minibatch in minibatches:
         out = loss(minibatch)
@@ -94,6 +97,8 @@ def bc_epoch(loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_gr
         if max_grad_norm is not None:
             torch.nn.utils.clip_grad_norm_(loss.param_groups()["loss_bc"], max_grad_norm)
         optimizer.step()
+        if schedule is not None:
+            schedule.step()
         loss.step()
         total += out["loss_bc"].detach()
         count += 1
@@ -101,20 +106,34 @@ def bc_epoch(loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_gr
 
 
 def pretrain_actor(
-    actor, demos: TensorDictBase, *, epochs: int, batch_size: int, lr: float, max_grad_norm: float | None = None
+    actor,
+    demos: TensorDictBase,
+    *,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    lr_end: float | None = None,
+    max_grad_norm: float | None = None,
 ) -> list[float]:
     """Fit ``actor`` to ``demos`` ([N] observation, action; observations already normalised) by
-    ``epochs`` passes of Adam steps on ``BCLoss``; returns the mean loss of each pass."""
+    ``epochs`` passes of Adam steps on ``BCLoss``, the learning rate falling from ``lr`` to ``lr_end``
+    on a cosine over the fit's steps (Loshchilov and Hutter, SGDR, eq. 5, one period) or constant when
+    ``lr_end`` is None; returns the mean loss of each pass."""
     if epochs < 1:
         raise ValueError(f"algo.pretrain.epochs must be >= 1, got {epochs}")
     if demos.numel() < 1:
         raise ValueError("algo.pretrain: the demonstration set is empty")
+    if lr_end is not None and not 0.0 <= lr_end <= lr:
+        raise ValueError(f"algo.pretrain.lr_end must lie in [0, algo.pretrain.lr = {lr}], got {lr_end}")
     loss = BCLoss(actor)
     optimizer = torch.optim.Adam(loss.param_groups()["loss_bc"], lr=lr)
     device = demos.get(ACTION).device
-    minibatches = replay_buffer(demos.numel(), min(batch_size, demos.numel()), device, without_replacement=True)
+    size = min(batch_size, demos.numel())
+    minibatches = replay_buffer(demos.numel(), size, device, without_replacement=True)
     minibatches.extend(demos)
-    return [bc_epoch(loss, optimizer, minibatches, max_grad_norm) for _ in range(epochs)]
+    steps = epochs * (demos.numel() // size)  # the buffer's passes drop a short last minibatch
+    schedule = None if lr_end is None else torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, steps, eta_min=lr_end)
+    return [bc_epoch(loss, optimizer, minibatches, max_grad_norm, schedule) for _ in range(epochs)]
 
 
 def expert_labelled_rollout(env, actor, expert, frames: int) -> TensorDict:
@@ -140,7 +159,7 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
     demos = normalize_observations(demos, trainer.obs_norm, trainer.device)
-    fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, max_grad_norm=cfg.max_grad_norm)
+    fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, lr_end=cfg.lr_end, max_grad_norm=cfg.max_grad_norm)
     losses = pretrain_actor(trainer.actor, demos, epochs=cfg.epochs, **fit)
     log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
     if dagger.rounds == 0:

@@ -85,6 +85,9 @@ class ActorPretrainSchema:
     epochs: int = 20
     batch_size: int = 256
     lr: float = 1e-3
+    lr_end: Optional[float] = None
+    """The learning rate falls from ``lr`` to this on a cosine over each fit (the first and every DAgger
+    round's); None: constant."""
     max_grad_norm: Optional[float] = 1.0
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
     dagger: DaggerSchema = field(default_factory=DaggerSchema)
@@ -174,6 +177,9 @@ class BCAlgoSchema:
     epochs: int = 20
     batch_size: int = 1024
     lr: float = 1e-3
+    lr_end: Optional[float] = None
+    """The learning rate falls from ``lr`` to this on a cosine over each fit (the first and every DAgger
+    round's); None: constant."""
     max_grad_norm: Optional[float] = 1.0
     demonstrations: DemonstrationSchema = field(default_factory=DemonstrationSchema)
     loss: BCLossSchema = field(default_factory=BCLossSchema)

@@ -56,7 +56,28 @@ def test_expert_reaches_the_target_lane():
     for _ in range(300):  # 15 s
         td = env.step(td.set("action", expert(td)))["next"]
         collided |= td["info", "collision"][:, 0]
+        # its own lane changes never leave the car two lanes from the chosen one (no restart)
+        assert (expert.lane_cmd - td["info", "lane"][:, 0]).abs().max() <= 1
     running = td["info", "outcome"][:, 0] == OUTCOMES.index("running")
     in_target = td["info", "lane"][:, 0] == td["info", "target_lane"][:, 0]
     assert (in_target | ~running).float().mean() >= 0.8 and running.any()
     assert not collided.any()
+
+
+def test_expert_restarts_where_the_car_is_two_lanes_from_its_chosen_lane():
+    """A labelled driver (DAgger) took the car two lanes away from the lane the expert had chosen:
+    the expert chooses again from the car's lane, and its reference starts at the car, one
+    ``lateral_speed_mps`` step from it at most, not at the far lane's centre."""
+    env = make_env("lane_change", batch_size=4, seed=3, road_bank_size=2, n_lanes=4)
+    expert = LaneExpert(env)
+    td = env.reset()
+    td = env.step(td.set("action", expert(td)))["next"]
+    cfg = env.scenario.cfg
+    lane = td["info", "lane"][:, 0]
+    far = torch.where(lane <= 1, lane + 2, lane - 2)
+    far_centre = (far.float() - 0.5 * (cfg.n_lanes - 1)) * cfg.lane_width_m
+    expert.lane_cmd, expert.ref_d_m = far.clone(), far_centre.clone()
+    expert(td)
+    step_m = expert.p.lateral_speed_mps * cfg.dt_s
+    assert ((expert.lane_cmd - lane).abs() <= 1).all()
+    assert ((expert.ref_d_m - env.drive_state.d_m).abs() <= step_m + 1e-6).all()

@@ -81,6 +81,27 @@ def test_pretrain_fits_a_linear_expert_and_rejects_no_epochs():
         raise AssertionError("epochs=0 must be rejected")
 
 
+def test_pretrain_learning_rate_falls_on_a_cosine_to_lr_end(monkeypatch):
+    """SGDR eq. 5 over one period: step t of T uses lr_end + (lr - lr_end) (1 + cos(pi t / T)) / 2, with
+    T = epochs x floor(N / batch) (500 frames in minibatches of 64: 7 a pass, the short eighth dropped)."""
+    used = []
+    adam_step = torch.optim.Adam.step
+
+    def recording_step(self, *args, **kwargs):
+        used.append(self.param_groups[0]["lr"])
+        return adam_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording_step)
+    obs = torch.randn(500, 3, generator=torch.Generator().manual_seed(0))
+    demos = TensorDict({OBSERVATION: obs, "action": torch.tanh(obs[:, :1])}, [500])
+    pretrain_actor(_trainer_free_actor(), demos, epochs=3, batch_size=64, lr=1e-2, lr_end=1e-4)
+    steps = 3 * 7
+    expected = [1e-4 + (1e-2 - 1e-4) * (1 + math.cos(math.pi * t / steps)) / 2 for t in range(steps)]
+    assert used == pytest.approx(expected, rel=1e-9)
+    with pytest.raises(ValueError, match="algo.pretrain.lr_end"):
+        pretrain_actor(_trainer_free_actor(), demos, epochs=1, batch_size=64, lr=1e-3, lr_end=1e-2)
+
+
 def _trainer_free_actor():
     from torchrl.data import Bounded
 
