@@ -163,6 +163,10 @@ class MultiLaneConfig(ScenarioConfig):
     """Rows of the K-nearest-vehicles part of the observation (highway-env's Kinematics: 5)."""
     gap_range_m: float = 200.0
     """Gaps and times to collision are reported up to this (m; s at 1 m/s closing speed)."""
+    road_preview_m: List[float] = field(default_factory=list)
+    """Distances ahead along the road (m) at which the observation's ``road_preview`` part gives the
+    road centre line's lateral position in the ego frame, as a camera sees the lanes bend; empty: no
+    such part."""
     start_s_m: float = 20.0
     """The ego car starts this far along the road, centred in its start lane."""
     desired_speed_mps: float = 15.0
@@ -209,6 +213,10 @@ class LaneChangeConfig(MultiLaneConfig):
     desired_speed_mps: float = 25.0
     near_collision_m: float = 20.0
     """Eq. 8's near-collision distance D (20 m)."""
+    road_preview_m: List[float] = field(default_factory=lambda: [10.0, 20.0, 30.0, 40.0, 50.0])
+    """The paper's policy drove from a camera image that shows the lanes bend ahead; holding a lane on a
+    250 m radius takes a steady steer of wheelbase / radius, 0.01 rad (a tenth of the preset's range),
+    which the lidar's edge ranges show only faintly."""
 
 
 def build_traffic_config(overrides: dict) -> TrafficConfig:
@@ -299,6 +307,8 @@ def _validate_multi_lane(cfg: MultiLaneConfig) -> None:
     for name in positive:
         if not getattr(cfg, name) > 0:
             raise ValueError(f"{name} must be positive, got {getattr(cfg, name)}")
+    if any(not 0 < ahead < float("inf") for ahead in cfg.road_preview_m):
+        raise ValueError(f"road_preview_m must hold positive finite distances (m), got {list(cfg.road_preview_m)}")
     if not 0 <= cfg.nearest_vehicles <= cfg.traffic.max_vehicles:
         raise ValueError(
             f"nearest_vehicles must be in [0, traffic.max_vehicles={cfg.traffic.max_vehicles}], "

@@ -14,7 +14,9 @@ Observation (``observation_parts``), in order:
   highway-env's Kinematics observation (presence, x, y, vx, vy, cos h, sin h);
 - ``lane``: lane index / max(n_lanes - 1, 1), the offset from the lane centre / lane width, the
   offset to the target lane's centre / lane width, and for the lanes right of, at and left of the
-  ego car the bumper gaps ahead and behind / ``gap_range_m`` (0 where that lane does not exist).
+  ego car the bumper gaps ahead and behind / ``gap_range_m`` (0 where that lane does not exist);
+- ``road_preview`` (when ``road_preview_m`` names distances): the road centre line's lateral position
+  in the ego frame at each distance ahead (``sensing.road_preview``) / ``lane_width_m``.
 
 Facts every step, ("next", "info", ...): the common ones (progress, time, speed, track position,
 track length, road id), ``collision`` and ``off_road`` (bool), ``lane`` and ``target_lane`` (int),
@@ -33,7 +35,13 @@ from codriver.envs.lanes import lane_centre_offsets, lane_markings, lane_positio
 from codriver.envs.rewards import weighted_sum
 from codriver.envs.roads import HELDOUT_SEED_OFFSET, RoadBank
 from codriver.envs.scenarios.base import DriveState, Scenario, StepResult
-from codriver.envs.scenarios.sensing import KINEMATICS_FEATURES, box_lidar, lane_gaps, nearest_vehicles_features
+from codriver.envs.scenarios.sensing import (
+    KINEMATICS_FEATURES,
+    box_lidar,
+    lane_gaps,
+    nearest_vehicles_features,
+    road_preview,
+)
 from codriver.envs.scenarios.tor import OUTCOMES as TOR_OUTCOMES
 from codriver.envs.sensors import LIDAR_INDUCTOR_OPTIONS, VEHICLE_STATE_NAMES
 from codriver.envs.traffic.collision import ego_collides
@@ -104,14 +112,17 @@ class MultiLaneScenario(Scenario):
         self.lane_centres_m = lane_centre_offsets(cfg.n_lanes, cfg.lane_width_m, bank.device)
         self.half_width_m = 0.5 * cfg.n_lanes * cfg.lane_width_m
         self.lane_markings_m = lane_markings(bank, cfg.n_lanes, cfg.lane_width_m)
+        self.preview_m = torch.tensor(list(cfg.road_preview_m), dtype=torch.float32, device=bank.device)
 
     # -- layout ---------------------------------------------------------------------------------
     def observation_parts(self):
         vehicles = [f"vehicle{j}_{f}" for j in range(self.cfg.nearest_vehicles) for f in KINEMATICS_FEATURES]
+        preview = [f"road_preview_{ahead:g}m" for ahead in self.cfg.road_preview_m]
         return self._lidar_part() + [
             ("vehicle_state", list(VEHICLE_STATE_NAMES)),
             ("vehicles", vehicles),
             ("lane", list(LANE_FEATURES)),
+            *([("road_preview", preview)] if preview else []),
         ]
 
     def info_shapes(self) -> dict:
@@ -265,6 +276,9 @@ class MultiLaneScenario(Scenario):
         )
         facts = self.lane_facts(drive, traffic)
         parts += [self.vehicle_state(drive), near.flatten(1), self.lane_features(drive, task, facts)]
+        if len(self.preview_m):
+            ahead = road_preview(self.bank, drive.road_idx, drive.s_m, car.x_m, car.y_m, car.yaw_rad, self.preview_m)
+            parts.append(ahead / cfg.lane_width_m)
         return torch.cat(parts, -1)
 
     def lane_features(self, drive: DriveState, task: LaneTaskState, facts: dict) -> torch.Tensor:

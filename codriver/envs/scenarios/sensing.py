@@ -1,5 +1,5 @@
-"""What the ego car senses of the traffic, batched: gaps and times to collision per lane, a lidar
-that hits vehicle boxes, and highway-env's K-nearest-vehicles features.
+"""What the ego car senses of the traffic and the road, batched: gaps and times to collision per lane,
+a lidar that hits vehicle boxes, highway-env's K-nearest-vehicles features, and the road's bend ahead.
 
 Built on the traffic's own primitives (``traffic.neighbors.leader_and_follower``,
 ``traffic.step.occupancy_band``), so "ahead" and "in a lane" mean for the ego car what they mean
@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import torch
 
+from codriver.envs.frenet import point_at_s
+from codriver.envs.roads import RoadBank
 from codriver.envs.traffic.lanes import lane_center_d_m
 from codriver.envs.traffic.neighbors import Others, leader_and_follower
 from codriver.envs.traffic.state import TrafficState
@@ -129,3 +131,14 @@ def nearest_vehicles_features(
         -1,
     )
     return features * features[..., :1]
+
+
+def road_preview(bank: RoadBank, road_idx, s_m, x_m, y_m, yaw_rad, ahead_m: torch.Tensor) -> torch.Tensor:
+    """[B, P] lateral position (m, positive left) in the car's frame of the road centre line at arc
+    length s + ``ahead_m`` [P] (clamped to the road's end on open roads): -sin(yaw) dx + cos(yaw) dy
+    of the point's offset (dx, dy) from the car."""
+    ahead = s_m[:, None] + ahead_m[None, :]
+    rows = road_idx[:, None].expand_as(ahead)
+    x, y, _, _ = point_at_s(bank, rows.reshape(-1), ahead.reshape(-1))
+    dx, dy = x.view_as(ahead) - x_m[:, None], y.view_as(ahead) - y_m[:, None]
+    return torch.cos(yaw_rad)[:, None] * dy - torch.sin(yaw_rad)[:, None] * dx
