@@ -19,7 +19,7 @@ defaults:
 seed: 0
 device: auto
 total_frames: 35_000_000  # frames to collect; the learning rate decays over them
-max_wall_s: 1800         # wall-clock limit of the run, s: it stops (and saves) when reached
+max_wall_s: 1800         # wall-clock limit of the run from its start (pre-training included), s: it stops (and saves)
 torch_threads: null
 resume: null
 

@@ -82,6 +82,7 @@ class Trainer(abc.ABC):
     uses_collector: bool = True
 
     def __init__(self, cfg: DictConfig, run_dir: str | os.PathLike):
+        self.started_s = time.monotonic()  # max_wall_s counts from here: pre-training is part of the run
         self.cfg = cfg
         self.run_dir = Path(run_dir)
         self.device = torch.device(resolve_device(cfg.device))
@@ -231,7 +232,6 @@ class Trainer(abc.ABC):
             initial_frames=self.frames,
             log_every_s=cfg.progress.log_every_s,
         )
-        t_start = time.monotonic()
         next_eval = _next_multiple(self.frames, cfg.eval.every_frames)
         next_ckpt = _next_multiple(self.frames, cfg.checkpoint.every_frames)
         if self.frames == 0:
@@ -243,7 +243,7 @@ class Trainer(abc.ABC):
             metrics.update(self.episode_stats(batch))
             self.log_scalars("train", metrics)
             progress.update(min(self.frames, self.total_frames), **{k: metrics[k] for k in self.progress_keys(metrics)})
-            out_of_time = cfg.max_wall_s is not None and time.monotonic() - t_start >= cfg.max_wall_s
+            out_of_time = cfg.max_wall_s is not None and time.monotonic() - self.started_s >= cfg.max_wall_s
             if self.frames >= next_eval or out_of_time:
                 self.evaluate_and_log()
                 next_eval = _next_multiple(self.frames, cfg.eval.every_frames)

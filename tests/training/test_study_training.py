@@ -156,3 +156,12 @@ def test_participants_tally_their_session_and_hirl_reports_the_env_reward(tmp_pa
     assert rows[2]["reward"] == pytest.approx(float(per_slot[2]))
     traits = trainer.human.describe()["participants"]
     assert rows[1]["reaction_delay_s"] == pytest.approx(traits["reaction_delay_s"][1])
+
+
+def test_max_wall_s_counts_the_time_before_the_loop(tmp_path):
+    """The wall-clock limit runs from the trainer's start, so the time its pre-training took counts: a
+    trainer that started max_wall_s ago stops after its first batch instead of at total_frames."""
+    trainer = _trainer(tmp_path, "algo=ppo", "algo.minibatch_size=64", "max_wall_s=1000", "total_frames=100000")
+    trainer.started_s -= 1000.0
+    trainer.run()
+    assert 0 < trainer.frames < 100000 and trainer.frames == trainer.collector_spec.frames_per_batch

@@ -22,9 +22,17 @@ algo:
     enabled: true
     epochs: 20
     batch_size: 1024
+    lr_end: 0.0
     demonstrations:
       frames: 262_144
       noise_std: 0.3
+    # DAgger: the clone drives, the expert labels what it meets. The clone rear-ends stopped cars
+    # (collisions 0.25-0.30); six rounds took held-out success from 0.66-0.70 to 0.77-0.78
+    # (docs/results.md), in about 15 of the run's 30 minutes.
+    dagger:
+      rounds: 6
+      frames: 65_536
+      epochs: 8
   # Fine-tuning the clone: at 2.5e-4 PPO pulled its success down from 0.70 to 0.42-0.55 in 30 minutes,
   # at 5e-5 it stayed at 0.58-0.69 (docs/results.md).
   lr: 5e-5
