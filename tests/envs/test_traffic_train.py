@@ -29,8 +29,10 @@ def _compose(overrides: list[str]):
 @pytest.mark.parametrize("experiment,loss", [("overtake_td3", "loss_qvalue"), ("lane_change_ppo", "loss_objective")])
 def test_traffic_experiment_smoke_trains(experiment, loss, tmp_path):
     cfg = _compose([f"+experiment={experiment}", "eval.episodes=1", "eval.max_steps=100", "env.road_bank_size=2"])
-    if cfg.algo.pretrain.enabled:  # the preset's 262,144 demonstration frames and 20 epochs took 8 minutes
-        cfg.algo.pretrain.demonstrations.frames, cfg.algo.pretrain.epochs = 2048, 1
+    pretrain = cfg.algo.pretrain
+    if pretrain.enabled:  # the preset's 262,144 frames, 20 epochs and six 65,536-frame DAgger rounds: 18 min
+        pretrain.demonstrations.frames, pretrain.epochs = 2048, 1
+        pretrain.dagger.frames, pretrain.dagger.epochs = 512, 1
     assert cfg.env.scenario == experiment.rsplit("_", 1)[0]
     if experiment == "lane_change_ppo":
         assert list(cfg.network.actor) == [500, 300, 100] and cfg.network.activation == "tanh"
