@@ -305,10 +305,13 @@ class CheckpointSchema:
 
 @dataclass
 class ObsNormSchema:
-    """Observation standardisation (a torchrl ``ObservationNorm`` on the env), fitted once on
-    ``init_steps`` random-action steps of the training env and frozen; saved in checkpoints."""
+    """Observation standardisation (a torchrl ``ObservationNorm`` on the env), fitted once and frozen;
+    saved in checkpoints. ``source``: ``env``, on ``init_steps`` random-action steps of the training
+    env; ``demonstrations``, refitted on the run's demonstration set (``algo=bc``, ``gail_ppo`` or
+    ``algo.pretrain``) before the policy sees it, so the clone is fitted to standardised data."""
 
     enabled: bool = True
+    source: str = "env"
     init_steps: int = 64
     min_scale: float = 1e-3
 

@@ -9,6 +9,10 @@
   and a Q(s, a) ``ValueOperator``. A ``shared`` trunk has no meaning between an actor and a Q-net
   with different inputs, so for TD3 the ``shared`` sizes become the first layers of each.
 
+With ``conv_channels``, every network first passes the observation's trailing ``grid`` ([rows, cols]
+columns, e.g. the traffic scenarios' ``occupancy`` part) through a TorchRL ``ConvNet`` (3 x 3
+kernels, stride 2) and the MLP sees the other columns followed by the flattened feature maps.
+
 All modules take the *unbatched* action spec (``env.action_spec_unbatched``): a batched spec
 makes TorchRL's losses and heads store per-env bounds.
 Initialisation follows Stable-Baselines3, which the race paper used: orthogonal weights with gain
@@ -25,7 +29,15 @@ from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, Tens
 from torch import nn
 from torchrl.data import Bounded
 from torchrl.envs import ExplorationType
-from torchrl.modules import MLP, ActorValueOperator, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
+from torchrl.modules import (
+    MLP,
+    ActorValueOperator,
+    ConvNet,
+    ProbabilisticActor,
+    TanhModule,
+    TanhNormal,
+    ValueOperator,
+)
 
 from codriver.keys import ACTION, OBSERVATION
 
@@ -61,7 +73,8 @@ def _orthogonal_(module: nn.Module, hidden_gain: float, out_gain: float) -> None
 class NetworkSpec:
     """MLP sizes and activation for every algorithm family.
 
-    shared: layers common to actor and critic (PPO); actor / critic: layers of each head.
+    shared: layers common to actor and critic (PPO); actor / critic: layers of each head;
+    conv_channels: channels of the CNN over the observation's trailing ``grid`` (empty: none).
     """
 
     shared: list[int] = field(default_factory=list)
@@ -71,6 +84,8 @@ class NetworkSpec:
     orthogonal_init: bool = True
     actor_out_gain: float = 0.01
     log_std_init: float = 0.0
+    grid: list[int] = field(default_factory=list)
+    conv_channels: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
@@ -78,6 +93,12 @@ class NetworkSpec:
         self.shared = _check_sizes("shared", self.shared)
         self.actor = _check_sizes("actor", self.actor)
         self.critic = _check_sizes("critic", self.critic)
+        self.conv_channels = _check_sizes("conv_channels", self.conv_channels)
+        self.grid = _check_sizes("grid", self.grid)
+        if self.conv_channels and len(self.grid) != 2:
+            raise ValueError(
+                f"network.conv_channels needs network.grid = [rows, cols] (the env's occupancy_grid), got {self.grid}"
+            )
 
     @property
     def _act(self) -> type[nn.Module]:
@@ -86,6 +107,13 @@ class NetworkSpec:
     @property
     def _hidden_gain(self) -> float:
         return 1.0 if self.activation == "tanh" else math.sqrt(2.0)
+
+    def encoded(self, obs_dim: int, out_features: int, cells: list[int], out_gain: float, **kwargs) -> nn.Module:
+        """``mlp`` on the observation, behind a ``GridEncoder`` when ``conv_channels`` are set."""
+        if not self.conv_channels:
+            return self.mlp(obs_dim, out_features, cells, out_gain, **kwargs)
+        encoder = GridEncoder(obs_dim, *self.grid, self.conv_channels, self._act)
+        return nn.Sequential(encoder, self.mlp(encoder.out_features, out_features, cells, out_gain, **kwargs))
 
     def mlp(
         self, in_features: int, out_features: int, cells: list[int], out_gain: float, activate_last_layer: bool = False
@@ -109,16 +137,17 @@ class NetworkSpec:
         act_dim = action_spec.shape[-1]
         if self.shared:
             trunk = TensorDictModule(
-                self.mlp(obs_dim, self.shared[-1], self.shared[:-1], self._hidden_gain, activate_last_layer=True),
+                self.encoded(obs_dim, self.shared[-1], self.shared[:-1], self._hidden_gain, activate_last_layer=True),
                 in_keys=[OBSERVATION],
                 out_keys=[HIDDEN],
             )
             head_in, in_key = self.shared[-1], HIDDEN
         else:
             trunk, head_in, in_key = None, obs_dim, OBSERVATION
+        head = self.mlp if trunk is not None else self.encoded
         loc_scale = TensorDictModule(
             nn.Sequential(
-                self.mlp(head_in, act_dim, self.actor, self.actor_out_gain),
+                head(head_in, act_dim, self.actor, self.actor_out_gain),
                 AddStateIndependentNormalScale(act_dim, init_value=self.log_std_init),
             ),
             in_keys=[in_key],
@@ -134,7 +163,7 @@ class NetworkSpec:
             return_log_prob=True,
             default_interaction_type=ExplorationType.RANDOM,
         )
-        value = ValueOperator(self.mlp(head_in, 1, self.critic, 1.0), in_keys=[in_key])
+        value = ValueOperator(head(head_in, 1, self.critic, 1.0), in_keys=[in_key])
         if trunk is None:
             return policy, value
         joint = ActorValueOperator(trunk, policy, value)
@@ -146,7 +175,7 @@ class NetworkSpec:
         action_spec = _unbatched_bounded(action_spec)
         return TensorDictSequential(
             TensorDictModule(
-                self.mlp(obs_dim, action_spec.shape[-1], self.shared + self.actor, self.actor_out_gain),
+                self.encoded(obs_dim, action_spec.shape[-1], self.shared + self.actor, self.actor_out_gain),
                 in_keys=[OBSERVATION],
                 out_keys=["param"],
             ),
@@ -155,20 +184,45 @@ class NetworkSpec:
 
     def qvalue(self, obs_dim: int, action_dim: int) -> ValueOperator:
         """Q(s, a) on ``OBSERVATION`` and ``ACTION``, written to ``state_action_value``."""
-        return ValueOperator(
-            _ConcatMLP(self.mlp(obs_dim + action_dim, 1, self.shared + self.critic, 1.0)), in_keys=[OBSERVATION, ACTION]
+        encoder = GridEncoder(obs_dim, *self.grid, self.conv_channels, self._act) if self.conv_channels else None
+        features = obs_dim if encoder is None else encoder.out_features
+        net = self.mlp(features + action_dim, 1, self.shared + self.critic, 1.0)
+        return ValueOperator(_ConcatMLP(net, encoder), in_keys=[OBSERVATION, ACTION])
+
+
+class GridEncoder(nn.Module):
+    """[..., F] observations whose last rows x cols columns are a grid (row-major) -> [..., F - rows x
+    cols + C]: the other columns, then the grid's feature maps from a ``ConvNet`` (3 x 3 kernels,
+    stride 2, padding 1, ``channels`` per layer), flattened to C values."""
+
+    def __init__(self, obs_dim: int, rows: int, cols: int, channels: list[int], activation: type[nn.Module]):
+        super().__init__()
+        if rows * cols > obs_dim:
+            grid = f"network.grid = [{rows}, {cols}]"
+            raise ValueError(f"{grid} needs {rows * cols} observation columns; the observation has {obs_dim}")
+        self.rows, self.cols, self.flat = rows, cols, obs_dim - rows * cols
+        self.conv = ConvNet(
+            in_features=1, num_cells=list(channels), kernel_sizes=3, strides=2, paddings=1, activation_class=activation
         )
+        with torch.no_grad():
+            self.out_features = self.flat + self.conv(torch.zeros(1, 1, rows, cols)).shape[-1]
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        lead = observation.shape[:-1]
+        grid = observation[..., self.flat :].reshape(-1, 1, self.rows, self.cols)
+        return torch.cat([observation[..., : self.flat], self.conv(grid).reshape(*lead, -1)], -1)
 
 
 class _ConcatMLP(nn.Module):
-    """Runs ``net(cat(inputs))`` so a ValueOperator can feed it several keys."""
+    """Runs ``net(cat(encoder(observation), action))`` so a ValueOperator can feed it several keys."""
 
-    def __init__(self, net: nn.Module):
+    def __init__(self, net: nn.Module, encoder: nn.Module | None = None):
         super().__init__()
-        self.net = net
+        self.net, self.encoder = net, encoder
 
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat(inputs, dim=-1))
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        features = observation if self.encoder is None else self.encoder(observation)
+        return self.net(torch.cat([features, action], dim=-1))
 
 
 def _unbatched_bounded(spec: Bounded) -> Bounded:

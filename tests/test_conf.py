@@ -113,6 +113,8 @@ LOGGER_FILES = {"mcap": "run.mcap", "csv": "csv/scalars/train/x.csv", "tensorboa
 
 WINDOW_HUMANS = ("keyboard", "wheel")
 """Human options that open a pygame window (the [human] extra; tests/window skips without it)."""
+OPTION_NEEDS = {"lane_change_cnn": ["env=lane_change", "env.occupancy_grid=[8,4]", "env.occupancy_ahead_m=6"]}
+"""Overrides an option needs: the CNN reads the traffic scenarios' occupancy grid."""
 
 
 @pytest.mark.parametrize("group", ["network", "collector", "logger", "human"])
@@ -120,7 +122,7 @@ def test_group_options_instantiate(group, tmp_path, monkeypatch):
     algo = "td3" if group == "human" else "ppo"
     for option in OPTIONS[group]:
         logger = [f"logger.log_dir={tmp_path}"] if group == "logger" and option != "none" else ["logger=none"]
-        cfg = _compose([*TINY, f"algo={algo}", f"{group}={option}", *logger])
+        cfg = _compose([*TINY, f"algo={algo}", f"{group}={option}", *logger, *OPTION_NEEDS.get(option, [])])
         if group == "network":
             assert isinstance(instantiate(cfg.network), NetworkSpec)
             _build(cfg, tmp_path)

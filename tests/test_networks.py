@@ -82,3 +82,63 @@ def test_bad_spec_names_the_field(kwargs, match):
 def test_batched_action_spec_is_refused():
     with pytest.raises(ValueError, match="action_spec_unbatched"):
         NetworkSpec().ppo_actor_critic(7, Bounded(-1, 1, shape=(8, 2)))
+
+
+def _grid_obs(n, flat=5, rows=8, cols=6, generator=None):
+    return torch.randn(n, flat + rows * cols, generator=generator)
+
+
+def test_grid_encoder_keeps_the_flat_columns_and_convolves_the_trailing_grid():
+    from codriver.networks import GridEncoder
+
+    encoder = GridEncoder(5 + 48, 8, 6, [4, 8], nn.ReLU)
+    # 3 x 3, stride 2, padding 1: 8 x 6 -> 4 x 3 -> 2 x 2, times 8 channels
+    assert encoder.out_features == 5 + 8 * 2 * 2
+    obs = _grid_obs(3, generator=torch.Generator().manual_seed(0))
+    out = encoder(obs)
+    assert out.shape == (3, encoder.out_features)
+    torch.testing.assert_close(out[:, :5], obs[:, :5])
+    other_flat, other_cell = obs.clone(), obs.clone()
+    other_flat[:, 0] += 1.0
+    other_cell[:, 5 + 3 * 6 + 2] += 1.0  # row 3, column 2 of the grid
+    torch.testing.assert_close(encoder(other_flat)[:, 5:], out[:, 5:])
+    assert not torch.allclose(encoder(other_cell)[:, 5:], out[:, 5:])
+    torch.testing.assert_close(encoder(other_cell)[:, :5], out[:, :5])
+    torch.testing.assert_close(encoder(obs.view(1, 3, -1))[0], out)  # any leading batch shape
+
+
+def test_cnn_networks_read_the_grid_for_every_family():
+    net = NetworkSpec(actor=[16], critic=[16], grid=[8, 6], conv_channels=[4])
+    actor, critic = net.ppo_actor_critic(53, SPEC)
+    obs = TensorDict({"observation": _grid_obs(4)}, [4])
+    moved = obs.clone()
+    moved["observation"][:, 5:] = 1.0 - moved["observation"][:, 5:]
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert not torch.allclose(actor(obs.clone())["loc"], actor(moved.clone())["loc"])
+    assert not torch.allclose(critic(obs.clone())["state_value"], critic(moved.clone())["state_value"])
+    td3 = net.td3_actor(53, SPEC)
+    assert td3(obs.clone())["action"].shape == (4, 2)
+    q = net.qvalue(53, 2)
+    with_action = obs.clone().set("action", torch.zeros(4, 2))
+    moved_action = moved.clone().set("action", torch.zeros(4, 2))
+    assert q(with_action)["state_action_value"].shape == (4, 1)
+    assert not torch.allclose(q(with_action)["state_action_value"], q(moved_action)["state_action_value"])
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(conv_channels=[8]), r"network.conv_channels needs network.grid = \[rows, cols\]"),
+        (dict(conv_channels=[8], grid=[8, 0]), "network.grid"),
+    ],
+)
+def test_cnn_spec_needs_a_grid(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        NetworkSpec(**kwargs)
+
+
+def test_grid_larger_than_the_observation_is_refused():
+    with pytest.raises(
+        ValueError, match=r"network.grid = \[8, 6\] needs 48 observation columns; the observation has 40"
+    ):
+        NetworkSpec(grid=[8, 6], conv_channels=[4]).ppo_actor_critic(40, SPEC)

@@ -56,6 +56,7 @@ hydra:
         algo=gail_ppo            GAIL discriminator + PPO on extrinsic + GAIL reward (thesis)
         network=fast             two 128-wide tanh layers per network, initial action std 0.37
         network=lane_change      separate actor and critic MLPs 500-300-100, tanh (lane-change paper)
+        network=lane_change_cnn  the same behind a CNN over the traffic occupancy grid (env.occupancy_grid=[64,24])
         network=race_paper       300-600-600 ReLU trunk shared by policy and value (race paper)
         collector=sync           one batched env stepped in this process: num_envs x steps_per_env
         collector=multi_sync     num_workers processes, each with its own batched env

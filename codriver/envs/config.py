@@ -167,6 +167,14 @@ class MultiLaneConfig(ScenarioConfig):
     """Distances ahead along the road (m) at which the observation's ``road_preview`` part gives the
     road centre line's lateral position in the ego frame, as a camera sees the lanes bend; empty: no
     such part."""
+    occupancy_grid: List[int] = field(default_factory=list)
+    """[rows, cols] of a bird's-eye occupancy grid of the vehicles in the ego frame, the observation's
+    last part (``occupancy``, row-major, row 0 farthest ahead, column 0 farthest left), for CNN policies
+    (``network.grid``); empty: no grid. The lane-change paper's policy drove from a 160 x 80 camera."""
+    occupancy_cell_m: float = 1.0
+    """Side of a grid cell (m)."""
+    occupancy_ahead_m: float = 48.0
+    """The grid reaches this far ahead of the ego car's centre, the rest of its rows behind it."""
     start_s_m: float = 20.0
     """The ego car starts this far along the road, centred in its start lane."""
     desired_speed_mps: float = 15.0
@@ -180,6 +188,14 @@ class MultiLaneConfig(ScenarioConfig):
     def __post_init__(self) -> None:
         if isinstance(self.traffic, dict):  # make_env(traffic={...}) and Hydra's converted config
             self.traffic = build_traffic_config(self.traffic)
+        grid = list(self.occupancy_grid)
+        if grid and (len(grid) != 2 or any(not isinstance(n, int) or n < 1 for n in grid)):
+            raise ValueError(f"occupancy_grid must be [] or [rows, cols] of positive integers, got {grid}")
+        if grid and not (self.occupancy_cell_m > 0 and 0 < self.occupancy_ahead_m <= grid[0] * self.occupancy_cell_m):
+            raise ValueError(
+                f"occupancy_cell_m must be > 0 and occupancy_ahead_m in (0, rows x cell = "
+                f"{grid[0] * self.occupancy_cell_m} m], got {self.occupancy_cell_m} and {self.occupancy_ahead_m}"
+            )
 
 
 OVERTAKE_LAYOUTS = ("train", "test1", "test2", "test3", "test4", "test5")

@@ -122,6 +122,10 @@ class DrivingEnv(EnvBase):
     def observation_layout(self) -> dict[str, slice]:
         return self.scenario.observation_layout()
 
+    def raw_observation_mask(self) -> torch.Tensor:
+        """[F] bool: observation columns to leave unstandardised (``Scenario.raw_observation_parts``)."""
+        return self.scenario.raw_observation_mask()
+
     @property
     def drive_state(self):
         """The current ``DriveState`` [B] (car, road index, Frenet coordinates, progress)."""

@@ -17,7 +17,7 @@ from codriver.keys import ACTION, OBSERVATION
 from codriver.losses.bc import BCLoss
 from codriver.training.bc_module import BCModule
 from codriver.training.common import derived_seed
-from codriver.training.demonstrations import demonstration_set, normalize_observations
+from codriver.training.demonstrations import demonstration_set
 from codriver.training.on_policy import OnPolicyTrainer
 
 
@@ -32,7 +32,7 @@ class AdversarialTrainer(OnPolicyTrainer):
         seed = derived_seed(self.cfg.seed, "demonstrations")
         recorder = self.base_env(train=True, seed=seed)
         demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario, seed=seed)
-        self.demos = normalize_observations(demos, self.obs_norm, self.device)
+        self.demos = self.standardised_demonstrations(demos)
         self.discriminator = instantiate(algo.discriminator)(
             observation_dim=self.obs_dim, action_dim=self.action_spec.shape[-1]
         ).to(self.device)

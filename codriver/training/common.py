@@ -44,6 +44,7 @@ from codriver.eval.metrics import (
 from codriver.keys import DONE, NEXT, OBSERVATION
 from codriver.logger.progress import TrainProgress
 from codriver.training import resume
+from codriver.training.demonstrations import normalize_observations
 
 log = logging.getLogger("codriver.train")
 EPISODE_RETURN = "episode_reward"
@@ -67,12 +68,25 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def observation_norm(
+    observation: torch.Tensor, min_scale: float, raw: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std [F] of ``observation`` [..., F], the std at least ``min_scale``; 0 and 1 on the
+    ``raw`` columns ([F] bool), which standardising then leaves as they are."""
+    flat = observation.reshape(-1, observation.shape[-1]).float()
+    loc, scale = flat.mean(0), flat.std(0).clamp_min(min_scale)
+    if raw is None:
+        return loc, scale
+    raw = raw.to(loc.device)
+    return torch.where(raw, 0.0, loc), torch.where(raw, 1.0, scale)
+
+
 def fit_observation_norm(env: EnvBase, steps: int, min_scale: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and std [F] of the observation over ``steps`` random-action steps of every slot."""
+    """``observation_norm`` of ``env``'s observations over ``steps`` random-action steps of every
+    slot, its ``raw_observation_mask`` columns left as they are."""
     with torch.no_grad():
         rollout = env.rollout(steps, break_when_any_done=False)
-    obs = rollout.get(OBSERVATION).reshape(-1, rollout.get(OBSERVATION).shape[-1]).float()
-    return obs.mean(0), obs.std(0).clamp_min(min_scale)
+    return observation_norm(rollout.get(OBSERVATION), min_scale, env.raw_observation_mask())
 
 
 class Trainer(abc.ABC):
@@ -93,6 +107,7 @@ class Trainer(abc.ABC):
         self.best_score = -math.inf
         self.last_eval: dict[str, float] = {}
         self._pending_state: dict[str, Any] | None = None
+        self._check_obs_norm_source()
         self.obs_norm = self._fit_obs_norm() if cfg.obs_norm.enabled else None
         self.env = self.make_env(train=True)
         self.eval_env = self.make_env(train=False)
@@ -126,10 +141,37 @@ class Trainer(abc.ABC):
             expert=self.expert, action_spec=self.action_spec, seed=derived_seed(self.cfg.seed, "human")
         )
 
+    def _check_obs_norm_source(self) -> None:
+        algo, source = self.cfg.algo, self.cfg.obs_norm.source
+        if source not in ("env", "demonstrations"):
+            raise ValueError(f"obs_norm.source must be 'env' or 'demonstrations', got {source!r}")
+        has_demonstrations = "demonstrations" in algo or bool(algo.get("pretrain", {}).get("enabled", False))
+        if source == "demonstrations" and not has_demonstrations:
+            raise ValueError(
+                "obs_norm.source=demonstrations: this run has no demonstration set "
+                "(algo=bc, algo=gail_ppo or algo.pretrain.enabled=true)"
+            )
+
     def _fit_obs_norm(self) -> tuple[torch.Tensor, torch.Tensor]:
         env = self.base_env(train=True, compile=False)  # a few steps: not worth compiling
         env.set_seed(derived_seed(self.cfg.seed, "obs_norm"))
         return fit_observation_norm(env, self.cfg.obs_norm.init_steps, self.cfg.obs_norm.min_scale)
+
+    def set_obs_norm(self, obs_norm: tuple[torch.Tensor, torch.Tensor]) -> None:
+        """Standardise the run's envs (and the collector's, built later) by ``obs_norm`` (loc, scale [F])."""
+        self.obs_norm = tuple(t.to(self.device) for t in obs_norm)
+        for env in (self.env, self.eval_env):
+            norm = env.transform[0]
+            norm.loc.copy_(self.obs_norm[0])
+            norm.scale.copy_(self.obs_norm[1])
+
+    def standardised_demonstrations(self, demos: TensorDictBase) -> TensorDictBase:
+        """``demos`` on the run's device, observations standardised as the env's; with
+        ``obs_norm.source=demonstrations`` the standardisation is first refitted on ``demos``."""
+        if self.obs_norm is not None and self.cfg.obs_norm.source == "demonstrations":
+            raw = self.env.base_env.raw_observation_mask()
+            self.set_obs_norm(observation_norm(demos.get(OBSERVATION), self.cfg.obs_norm.min_scale, raw))
+        return normalize_observations(demos, self.obs_norm, self.device)
 
     def make_env(self, *, train: bool) -> TransformedEnv:
         return wrap_env(self.base_env(train=train), self.obs_norm)

@@ -33,7 +33,7 @@ from codriver.keys import ACTION, EXPERT_ACTION, OBSERVATION
 from codriver.losses.bc import BCLoss
 from codriver.training.bc_module import BCModule
 from codriver.training.common import Trainer, derived_seed
-from codriver.training.demonstrations import demonstration_set, normalize_observations
+from codriver.training.demonstrations import demonstration_set
 
 log = logging.getLogger("codriver.train")
 
@@ -53,7 +53,7 @@ class PretrainTrainer(Trainer):
         seed = derived_seed(self.cfg.seed, "demonstrations")
         recorder = self.base_env(train=True, seed=seed)
         demos = demonstration_set(algo.demonstrations, recorder, self.run_dir, self.cfg.env.scenario, seed=seed)
-        self.demos = normalize_observations(demos, self.obs_norm, self.device)
+        self.demos = self.standardised_demonstrations(demos)
         self.bc = BCModule(
             self.loss,
             self.demos,
@@ -158,7 +158,7 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     seed = derived_seed(trainer.cfg.seed, "demonstrations")
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
-    demos = normalize_observations(demos, trainer.obs_norm, trainer.device)
+    demos = trainer.standardised_demonstrations(demos)
     fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, lr_end=cfg.lr_end, max_grad_norm=cfg.max_grad_norm)
     losses = pretrain_actor(trainer.actor, demos, epochs=cfg.epochs, **fit)
     log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])

@@ -86,11 +86,7 @@ def restore(trainer: Trainer, run_dir: str | os.PathLike) -> dict[str, Any]:
     if (obs_norm is None) != (trainer.obs_norm is None):
         raise ValueError(f"resume={run_dir}: obs_norm.enabled differs from the checkpointed run")
     if obs_norm is not None:
-        trainer.obs_norm = tuple(t.to(trainer.device) for t in obs_norm)
-        for env in (trainer.env, trainer.eval_env):
-            norm = env.transform[0]
-            norm.loc.copy_(trainer.obs_norm[0])
-            norm.scale.copy_(trainer.obs_norm[1])
+        trainer.set_obs_norm(obs_norm)
     trainer.frames, trainer.iteration, trainer.best_score = state["frames"], state["iteration"], state["best_score"]
     trainer.load_modules_state(state["modules"])
     trainer.env.base_env.load_slot_state(state["env_slots"])

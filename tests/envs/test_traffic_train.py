@@ -41,3 +41,33 @@ def test_traffic_experiment_smoke_trains(experiment, loss, tmp_path):
     assert load_checkpoint(tmp_path, "last")["frames"] == cfg.total_frames
     values = read_scalars(tmp_path / "run.mcap")[f"/train/{loss}"].values
     assert len(values) >= 1 and torch.isfinite(torch.as_tensor(values)).all()
+
+
+def test_lane_change_trains_a_cnn_on_the_occupancy_grid_left_unstandardised(tmp_path):
+    """``env.occupancy_grid`` with ``network=lane_change_cnn``: the PPO run trains and evaluates, and
+    its observation standardisation leaves the grid's 0/1 cells as they are (loc 0, scale 1) while it
+    standardises the columns before them."""
+    rows, cols = 16, 8
+    cfg = _compose(
+        [
+            "+experiment=lane_change_ppo",
+            "algo.pretrain.enabled=false",
+            "network=lane_change_cnn",
+            f"env.occupancy_grid=[{rows},{cols}]",
+            "env.occupancy_ahead_m=12",
+            "eval.episodes=1",
+            "eval.max_steps=50",
+            "env.road_bank_size=2",
+        ]
+    )
+    metrics = run(cfg, tmp_path)
+    assert "collision" in metrics
+    state = load_checkpoint(tmp_path, "last")
+    loc, scale = state["obs_norm"]
+    grid = slice(loc.shape[0] - rows * cols, None)
+    assert bool((loc[grid] == 0).all()) and bool((scale[grid] == 1).all())
+    assert not bool((scale[: grid.start] == 1).all())
+    conv = [k for k in state["policy"] if ".conv." in k]
+    assert conv, "the checkpointed actor has no convolution"
+    values = read_scalars(tmp_path / "run.mcap")["/train/loss_objective"].values
+    assert torch.isfinite(torch.as_tensor(values)).all()

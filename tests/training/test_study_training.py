@@ -66,6 +66,33 @@ def test_pre_initialised_ppo_actor_imitates_the_expert_in_its_deterministic_acti
         assert _mse_to(trainer.actor, demos) < 0.5 * _mse_to(fresh.actor, demos)
 
 
+def test_obs_norm_from_demonstrations_standardises_the_set_and_every_env(tmp_path):
+    """``obs_norm.source=demonstrations``: loc and scale are the raw set's own mean and std (floored at
+    ``min_scale``), the set the clone saw has zero mean and unit std wherever the floor did not act,
+    and the training and evaluation envs standardise by the same numbers."""
+    pretrain = ["algo.pretrain.enabled=true", "algo.pretrain.demonstrations.frames=256", "algo.pretrain.epochs=1"]
+    trainer = _trainer(tmp_path, "algo=ppo", "algo.minibatch_size=64", "obs_norm.source=demonstrations", *pretrain)
+    raw = TensorDict.load_memmap(tmp_path / "demonstrations" / "data").get(OBSERVATION)
+    raw = raw.reshape(-1, raw.shape[-1]).float()
+    loc, scale = trainer.obs_norm
+    torch.testing.assert_close(loc, raw.mean(0))
+    torch.testing.assert_close(scale, raw.std(0).clamp_min(trainer.cfg.obs_norm.min_scale))
+    standardised = (raw - loc) / scale
+    unfloored = raw.std(0) > trainer.cfg.obs_norm.min_scale
+    assert standardised.mean(0).abs().max() < 1e-4
+    torch.testing.assert_close(standardised.std(0)[unfloored], torch.ones(int(unfloored.sum())))
+    for env in (trainer.env, trainer.eval_env):
+        torch.testing.assert_close(env.transform[0].loc, loc)
+        torch.testing.assert_close(env.transform[0].scale, scale)
+
+
+def test_obs_norm_source_needs_demonstrations_and_a_known_name(tmp_path):
+    with pytest.raises(ValueError, match="obs_norm.source=demonstrations: this run has no demonstration set"):
+        _trainer(tmp_path / "none", "obs_norm.source=demonstrations")
+    with pytest.raises(ValueError, match="obs_norm.source must be 'env' or 'demonstrations', got 'demos'"):
+        _trainer(tmp_path / "typo", "obs_norm.source=demos")
+
+
 def test_pretrain_fits_a_linear_expert_and_rejects_no_epochs():
     generator = torch.Generator().manual_seed(0)
     obs = torch.randn(512, 3, generator=generator)

@@ -103,6 +103,9 @@ class Scenario:
     """Config overrides of the evaluation episodes of a run trained on any preset."""
     compile_reset = True
     """Whether ``DrivingEnv(compile_step=True)`` compiles ``reset`` too (step and observe always are)."""
+    raw_observation_parts: tuple[str, ...] = ()
+    """Observation parts that the trainers' standardisation leaves as they are: a 0/1 grid that a CNN
+    reads, where a scale per cell would undo the convolution's sameness across cells."""
 
     def __init__(self, cfg: ScenarioConfig, bank: RoadBank, params: VehicleParams):
         self.cfg, self.bank, self.params = cfg, bank, params
@@ -173,6 +176,15 @@ class Scenario:
     def observation_names(self) -> list[str]:
         """The name of every observation column."""
         return [n for _, names in self.observation_parts() for n in names]
+
+    def raw_observation_mask(self) -> torch.Tensor:
+        """[F] bool: the columns of ``raw_observation_parts``."""
+        layout = self.observation_layout()
+        mask = torch.zeros(sum(len(names) for _, names in self.observation_parts()), dtype=torch.bool)
+        for part in self.raw_observation_parts:
+            if part in layout:
+                mask[layout[part]] = True
+        return mask
 
     def _lidar_part(self) -> list[tuple[str, list[str]]]:
         n = self.cfg.lidar_rays

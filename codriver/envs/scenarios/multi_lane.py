@@ -16,7 +16,9 @@ Observation (``observation_parts``), in order:
   offset to the target lane's centre / lane width, and for the lanes right of, at and left of the
   ego car the bumper gaps ahead and behind / ``gap_range_m`` (0 where that lane does not exist);
 - ``road_preview`` (when ``road_preview_m`` names distances): the road centre line's lateral position
-  in the ego frame at each distance ahead (``sensing.road_preview``) / ``lane_width_m``.
+  in the ego frame at each distance ahead (``sensing.road_preview``) / ``lane_width_m``;
+- ``occupancy`` (when ``occupancy_grid`` is [rows, cols]): the vehicles' bird's-eye occupancy grid in
+  the ego frame (``sensing.occupancy_grid``), row-major, last so that a CNN can take it off the end.
 
 Facts every step, ("next", "info", ...): the common ones (progress, time, speed, track position,
 track length, road id), ``collision`` and ``off_road`` (bool), ``lane`` and ``target_lane`` (int),
@@ -40,6 +42,7 @@ from codriver.envs.scenarios.sensing import (
     box_lidar,
     lane_gaps,
     nearest_vehicles_features,
+    occupancy_grid,
     road_preview,
 )
 from codriver.envs.scenarios.tor import OUTCOMES as TOR_OUTCOMES
@@ -85,6 +88,7 @@ class MultiLaneScenario(Scenario):
     """
 
     cfg: MultiLaneConfig
+    raw_observation_parts = ("occupancy",)
     compile_reset = False
     """The traffic's reset (``spawn_traffic``: cell shuffles, K vehicles per slot) stays eager: Inductor
     did not finish compiling it in 28 minutes; it runs once per episode, the step and observation
@@ -118,11 +122,14 @@ class MultiLaneScenario(Scenario):
     def observation_parts(self):
         vehicles = [f"vehicle{j}_{f}" for j in range(self.cfg.nearest_vehicles) for f in KINEMATICS_FEATURES]
         preview = [f"road_preview_{ahead:g}m" for ahead in self.cfg.road_preview_m]
+        rows, cols = self.cfg.occupancy_grid or (0, 0)
+        grid = [f"occupancy_{r}_{c}" for r in range(rows) for c in range(cols)]
         return self._lidar_part() + [
             ("vehicle_state", list(VEHICLE_STATE_NAMES)),
             ("vehicles", vehicles),
             ("lane", list(LANE_FEATURES)),
             *([("road_preview", preview)] if preview else []),
+            *([("occupancy", grid)] if grid else []),
         ]
 
     def info_shapes(self) -> dict:
@@ -279,6 +286,24 @@ class MultiLaneScenario(Scenario):
         if len(self.preview_m):
             ahead = road_preview(self.bank, drive.road_idx, drive.s_m, car.x_m, car.y_m, car.yaw_rad, self.preview_m)
             parts.append(ahead / cfg.lane_width_m)
+        if cfg.occupancy_grid:
+            rows, cols = cfg.occupancy_grid
+            grid = occupancy_grid(
+                car.x_m,
+                car.y_m,
+                car.yaw_rad,
+                x,
+                y,
+                yaw,
+                traffic.length_m,
+                traffic.width_m,
+                traffic.active,
+                rows,
+                cols,
+                cfg.occupancy_cell_m,
+                cfg.occupancy_ahead_m,
+            )
+            parts.append(grid.flatten(1))
         return torch.cat(parts, -1)
 
     def lane_features(self, drive: DriveState, task: LaneTaskState, facts: dict) -> torch.Tensor:

@@ -1,5 +1,6 @@
 """What the ego car senses of the traffic and the road, batched: gaps and times to collision per lane,
-a lidar that hits vehicle boxes, highway-env's K-nearest-vehicles features, and the road's bend ahead.
+a lidar that hits vehicle boxes, highway-env's K-nearest-vehicles features, a bird's-eye occupancy
+grid of the vehicles, and the road's bend ahead.
 
 Built on the traffic's own primitives (``traffic.neighbors.leader_and_follower``,
 ``traffic.step.occupancy_band``), so "ahead" and "in a lane" mean for the ego car what they mean
@@ -130,7 +131,48 @@ def nearest_vehicles_features(
         ],
         -1,
     )
-    return features * features[..., :1]
+    features = features * features[..., :1]
+    missing = k - features.shape[1]  # fewer vehicle slots than rows: padding rows
+    return (
+        torch.cat([features, features.new_zeros(features.shape[0], missing, features.shape[-1])], 1)
+        if missing > 0
+        else features
+    )
+
+
+def occupancy_grid(
+    x_m,
+    y_m,
+    yaw_rad,
+    box_x_m,
+    box_y_m,
+    box_yaw_rad,
+    length_m,
+    width_m,
+    active,
+    rows: int,
+    cols: int,
+    cell_m: float,
+    ahead_m: float,
+) -> torch.Tensor:
+    """[B, rows, cols] bird's-eye occupancy in the car's frame: 1 where a cell's centre lies inside (or
+    on the edge of) an active box [B, K], else 0. Row 0 is the farthest ahead (the grid spans
+    ``ahead_m`` ahead of the car's centre to rows * cell_m - ahead_m behind it), column 0 the farthest
+    left (the grid is centred laterally on the car)."""
+    device = x_m.device
+    forward = ahead_m - (torch.arange(rows, device=device) + 0.5) * cell_m  # [rows]
+    left = (0.5 * cols - torch.arange(cols, device=device) - 0.5) * cell_m  # [cols]
+    f, lt = forward[:, None].expand(rows, cols).reshape(1, -1), left[None, :].expand(rows, cols).reshape(1, -1)
+    c, s = torch.cos(yaw_rad)[:, None], torch.sin(yaw_rad)[:, None]
+    cell_x, cell_y = x_m[:, None] + c * f - s * lt, y_m[:, None] + s * f + c * lt  # [B, cells], world frame
+    dx, dy = cell_x[:, :, None] - box_x_m[:, None, :], cell_y[:, :, None] - box_y_m[:, None, :]  # [B, cells, K]
+    cb, sb = torch.cos(box_yaw_rad)[:, None, :], torch.sin(box_yaw_rad)[:, None, :]
+    inside = (
+        ((cb * dx + sb * dy).abs() <= 0.5 * length_m[:, None, :])
+        & ((-sb * dx + cb * dy).abs() <= 0.5 * width_m[:, None, :])
+        & active[:, None, :]
+    )
+    return inside.any(-1).to(torch.float32).view(-1, rows, cols)
 
 
 def road_preview(bank: RoadBank, road_idx, s_m, x_m, y_m, yaw_rad, ahead_m: torch.Tensor) -> torch.Tensor:

@@ -1,5 +1,5 @@
 """Batched traffic: K vehicles per env slot as [B, K] tensors (padded by ``active``), pure torch
-functions without Python loops over slots or vehicles; ``step_traffic`` and the perception
+functions without Python loops over slots or vehicles; ``step_traffic`` and the sensing
 functions compile with ``torch.compile(fullgraph=True)``.
 
 Conventions: Frenet coordinates on the road bank's centre line (s along it, d positive left);
@@ -30,13 +30,8 @@ roads deactivate vehicles past the end, circuits wrap).
   -> (vx, vy)``, [B, K] each; ``occupancy_band``, ``lane_change_profile``;
 - ``collision``: ``boxes_overlap(center_a [.., 2], yaw_a, half_a [.., 2], center_b, yaw_b, half_b)`` (SAT,
   touching counts), ``ego_collides(ego x, y, yaw, length, width, traffic x, y, yaw, length, width, active)
-  -> [B]``, ``pairwise_overlaps -> [B, K, K]``;
-- ``perception``: ``box_edge_segments`` (segments in ``sensors.edge_segments`` layout, to concatenate with
-  the road edges for one ``sensors.lidar_ranges`` call), ``traffic_lidar_ranges(x, y, yaw, box x, y, yaw,
-  length, width, active, ray_cos, ray_sin, range_m, road_ranges_m=None) -> [B, R]``,
-  ``nearest_vehicles_features(ego x, y, yaw, vx, vy, traffic x, y, yaw, vx, vy, active, k, range_m=inf)
-  -> [B, k, 7]`` (``FEATURE_NAMES``), ``occupancy_grid(ego x, y, yaw, traffic x, y, yaw, length, width,
-  active, rows=64, cols=32, cell_m=1.0, ahead_m=None) -> [B, rows, cols]``, ``lane_gaps(ego_s_m,
-  ego_speed_mps, ego_length_m, state, lane_width_m, n_lanes, road_length_m, closed) -> gap_ahead_m,
-  gap_behind_m, ttc_ahead_s, ttc_behind_s`` [B, n_lanes] (inf where nobody / not closing).
+  -> [B]``, ``pairwise_overlaps -> [B, K, K]``.
+
+What the ego car senses of the traffic (lane gaps, a box lidar, nearest-vehicle features, an
+occupancy grid) is ``codriver.envs.scenarios.sensing``.
 """

@@ -6,15 +6,15 @@ import torch
 
 from codriver.envs.rng import slot_streams
 from codriver.envs.roads import RoadBank
+from codriver.envs.scenarios.sensing import box_lidar, lane_gaps, nearest_vehicles_features, occupancy_grid
 from codriver.envs.traffic.collision import ego_collides
 from codriver.envs.traffic.config import TrafficConfig
-from codriver.envs.traffic.perception import lane_gaps, nearest_vehicles_features, occupancy_grid, traffic_lidar_ranges
 from codriver.envs.traffic.spawn import spawn_traffic
 from codriver.envs.traffic.step import EgoCar, step_traffic, traffic_world_pose, traffic_world_velocity
 
 
 @pytest.mark.slow
-def test_traffic_step_and_perception_compile_without_graph_breaks():
+def test_traffic_step_and_sensing_compile_without_graph_breaks():
     """torch.compile(fullgraph=True) of a scenario-like step: traffic, world poses, collision,
     lidar, features, grid and gaps, all at once; compiled and eager agree over several steps."""
     b = 8
@@ -47,12 +47,10 @@ def test_traffic_step_and_perception_compile_without_graph_breaks():
         vx, vy = traffic_world_velocity(state, yaw)
         ex, ey, eyaw = x[:, 0] * 0 + 400.0, y[:, 0] * 0, yaw[:, 0] * 0
         hit = ego_collides(ex, ey, eyaw, 4.5, 1.8, x, y, yaw, state.length_m, state.width_m, state.active)
-        lidar = traffic_lidar_ranges(
-            ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, ray_cos, ray_sin, 100.0
-        )
+        lidar = box_lidar(ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, ray_cos, ray_sin, 100.0)
         feats = nearest_vehicles_features(ex, ey, eyaw, ex * 0 + 20.0, ey, x, y, yaw, vx, vy, state.active, 5)
-        grid = occupancy_grid(ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active)
-        gaps = lane_gaps(ego.s_m, ego.speed_mps, 4.5, state, 3.5, 3, length, closed)
+        grid = occupancy_grid(ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, 64, 24, 1.0, 48.0)
+        gaps = lane_gaps(state, ego, 3, 3.5, length, closed)
         return state, (hit, lidar, feats, grid) + gaps
 
     compiled = torch.compile(step, fullgraph=True, dynamic=False)
