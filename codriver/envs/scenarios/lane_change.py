@@ -58,6 +58,8 @@ class LaneChangeScenario(MultiLaneScenario):
             cfg.lane_width_m,
             drive.s_m,
             lane,
+            ego_speed_mps=cfg.start_speed_mps,
+            ego_length_m=cfg.ego_length_m,
         )
         return traffic, target
 

@@ -75,7 +75,9 @@ def spawn_traffic(
     n_lanes: int or [B] int64 lanes per slot (``max_lanes``, an int, bounds it when it is a tensor);
     ego_s_m, ego_lane: [B] the ego car's arc length and lane (no vehicle spawns within
     ``ego_clearance_m`` of its centre in that lane); ego_speed_mps ([B] or a number), when given,
-    with ego_length_m, makes the ego car one of the vehicles the speed cap below looks at.
+    with ego_length_m, makes the ego car one of the vehicles the speed cap below looks at: the cars
+    behind it are capped by it, and since its own speed is given, a vehicle ahead of it in its lane
+    that it could not stop behind at ``spawn_decel_mps2`` (the same rule) is left inactive.
 
     Car speeds start at ``initial_speed_fraction`` of v0, capped so that each car could stop at
     ``spawn_decel_mps2`` behind every vehicle ahead in its lane stopping at that deceleration:
@@ -147,37 +149,26 @@ def spawn_traffic(
         v0 * _between(cfg.initial_speed_fraction, draw(_SPEED_FRACTION)),
         torch.where(kind == KIND_MOVING_OBSTACLE, _between(cfg.moving_obstacle_speed_mps, draw(_MOVING_SPEED)), 0.0),
     )
+    geometry = (road_length_m, closed, cfg.spawn_decel_mps2, cfg.max_vehicle_length_m)
     if ego_speed_mps is None:
-        speed = _spawn_speed_cap(
-            s,
-            length,
-            lane,
-            speed,
-            active & (kind == KIND_CAR),
-            active,
-            road_length_m,
-            closed,
-            cfg.spawn_decel_mps2,
-            cfg.max_vehicle_length_m,
-        )
-    else:  # the ego car is one more vehicle ahead of those behind it
+        reach = _stopping_reach(s, length, lane, speed, active, *geometry)
+        speed = _spawn_speed_cap(reach, speed, active & (kind == KIND_CAR))
+    else:  # the ego car is one more vehicle, ahead of those behind it and behind those ahead of it
 
         def with_ego(x, ego_value):
             column = torch.as_tensor(ego_value, dtype=x.dtype, device=device).expand(x.shape[0])
             return torch.cat([x, column[:, None]], 1)
 
-        speed = _spawn_speed_cap(
-            with_ego(s, ego_s_m),
-            with_ego(length, ego_length_m),
-            with_ego(lane, ego_lane),
-            with_ego(speed, ego_speed_mps),
-            with_ego(active & (kind == KIND_CAR), False),
-            with_ego(active, True),
-            road_length_m,
-            closed,
-            cfg.spawn_decel_mps2,
-            cfg.max_vehicle_length_m,
-        )[:, :k_max]
+        poses = (with_ego(s, ego_s_m), with_ego(length, ego_length_m), with_ego(lane, ego_lane))
+        present = with_ego(active, True)
+        speeds = with_ego(speed, ego_speed_mps)
+        speeds = _spawn_speed_cap(
+            _stopping_reach(*poses, speeds, present, *geometry), speeds, with_ego(active & (kind == KIND_CAR), False)
+        )
+        speed = speeds[:, :k_max]
+        # the ego car cannot be slowed: a vehicle it could not stop behind is not spawned
+        ego_reach = _stopping_reach(*poses, speeds, present, *geometry)[:, k_max, :k_max]
+        active = active & (ego_reach >= speeds[:, k_max : k_max + 1] ** 2)
     s = torch.where(closed_b, torch.remainder(s, length_b), s)
     d = lane_center_d_m(lane.to(torch.float32), n_lanes_b, lane_width_m)
     zeros = torch.zeros_like(s)
@@ -208,17 +199,22 @@ def spawn_traffic(
     )
 
 
-def _spawn_speed_cap(
-    s_m, length_m, lane, speed_mps, capped, present, road_length_m, closed, decel_mps2: float, longest_m: float
+def _stopping_reach(
+    s_m, length_m, lane, speed_mps, present, road_length_m, closed, decel_mps2: float, longest_m: float
 ) -> torch.Tensor:
-    """v_k = sqrt(min(v_k^2, min_j ahead (v_j^2 + 2 b max(G_kj, 0)))) for the ``capped`` vehicles
-    (``spawn_traffic``); [B, J] inputs; on circuits "ahead" wraps round."""
+    """[B, k, j] v_j^2 + 2 b max(G_kj, 0): the largest squared speed at which vehicle k can stop at
+    ``decel_mps2`` behind vehicle j ahead in its lane stopping at it too (inf where j is not ahead of k
+    in its lane); [B, J] inputs; on circuits "ahead" wraps round."""
     delta = s_m[:, None, :] - s_m[:, :, None]  # [B, k, j]
     wrap = closed[:, None, None]
     fwd = torch.where(wrap, torch.remainder(delta, road_length_m[:, None, None]), delta)
     ahead = present[:, None, :] & (lane[:, None, :] == lane[:, :, None]) & (fwd > 0)
     between = (ahead[:, :, None, :] & (fwd[:, :, None, :] < fwd[:, :, :, None])).sum(-1)  # [B, k, j]
     gap = (fwd - 0.5 * (length_m[:, None, :] + length_m[:, :, None]) - between * longest_m).clamp(min=0.0)
-    reach = torch.where(ahead, speed_mps[:, None, :] ** 2 + 2.0 * decel_mps2 * gap, float("inf"))
+    return torch.where(ahead, speed_mps[:, None, :] ** 2 + 2.0 * decel_mps2 * gap, float("inf"))
+
+
+def _spawn_speed_cap(reach: torch.Tensor, speed_mps, capped) -> torch.Tensor:
+    """v_k = sqrt(min(v_k^2, min_j ``reach`` [B, k, j])) for the ``capped`` vehicles (``spawn_traffic``)."""
     limit = torch.minimum(speed_mps**2, reach.amin(-1)).sqrt()
     return torch.where(capped, limit, speed_mps)

@@ -53,6 +53,38 @@ def test_speed_cap_lets_every_car_stop_behind_its_leader():
                     assert st.speed_mps[b, follow] ** 2 <= st.speed_mps[b, lead] ** 2 + 4.0 * gap + 1e-3
 
 
+def test_the_ego_car_can_stop_behind_every_vehicle_ahead_and_caps_those_behind():
+    """With the ego car's speed given it is one more vehicle of the rule v_f^2 <= v_l^2 + 2 b gap: every
+    car behind it in its lane can stop behind it, and it can stop behind every vehicle spawned ahead
+    of it in its lane (the others are left inactive), consecutive pairs checked by hand."""
+    cfg = TrafficConfig(car_count=[10, 16], obstacle_count=[2, 4], spawn_decel_mps2=2.0)
+    n, ego_s, ego_v, ego_len = B, 150.0, 20.0, 4.5
+    common = (torch.full((n,), 2000.0), torch.full((n,), False), 3, 3.5)
+    ego = (torch.full((n,), ego_s), torch.full((n,), 1, dtype=torch.int64))
+    st = spawn_traffic(slot_streams(0, n), torch.full((n,), 3, dtype=torch.int64), cfg, *common, *ego, ego_v, ego_len)
+    free = spawn(cfg)  # the same draws without the ego car's speed
+    checked_ahead = checked_behind = 0
+    for b in range(n):
+        in_lane = [k for k in range(cfg.max_vehicles) if st.active[b, k] and st.lane[b, k] == 1]
+        ahead = [k for k in in_lane if st.s_m[b, k] > ego_s]
+        behind = [k for k in in_lane if st.s_m[b, k] < ego_s]
+        if ahead:
+            k = min(ahead, key=lambda k: float(st.s_m[b, k]))
+            gap = float(st.s_m[b, k]) - ego_s - 0.5 * (float(st.length_m[b, k]) + ego_len)
+            assert ego_v**2 <= float(st.speed_mps[b, k]) ** 2 + 2 * 2.0 * gap + 1e-3
+            checked_ahead += 1
+        if behind:
+            k = max(behind, key=lambda k: float(st.s_m[b, k]))
+            gap = ego_s - float(st.s_m[b, k]) - 0.5 * (float(st.length_m[b, k]) + ego_len)
+            if st.kind[b, k] == KIND_CAR:
+                assert float(st.speed_mps[b, k]) ** 2 <= ego_v**2 + 2 * 2.0 * gap + 1e-3
+                checked_behind += 1
+    assert checked_ahead >= 10 and checked_behind >= 10
+    removed = free.active & ~st.active
+    assert removed.any() and (free.lane[removed] == 1).all() and (free.s_m[removed] > ego_s).all()
+    assert (st.active <= free.active).all()
+
+
 def test_batch_equals_batch_one_envs():
     cfg = TrafficConfig()
     batch = spawn(cfg, seed=7, n=5)
