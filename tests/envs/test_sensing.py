@@ -75,7 +75,7 @@ def test_nearest_vehicles_features_in_the_car_frame_scaled_and_padded():
 
 def test_occupancy_grid_cells_of_a_box_ahead():
     box = (t(5.0), t(0.0), t(0.0), t(4.0), t(2.0), torch.tensor([[True]]))
-    grid = occupancy_grid(ZERO, ZERO, ZERO, *box, rows=64, cols=32, cell_m=1.0, ahead_m=32.0)
+    grid = occupancy_grid(ZERO, ZERO, ZERO, *box, rows=64, cols=32, cell_m=1.0, ahead_m=32.0, box_radius_m=2.3)
     assert grid.shape == (1, 64, 32)
     # x in [3, 7] ahead: cell centres 6.5 ... 3.5 m ahead = rows 25 ... 28; y in [-1, 1]: columns 15, 16
     expected = torch.zeros(64, 32)
@@ -96,12 +96,49 @@ def test_occupancy_grid_cells_of_a_box_ahead():
         32,
         1.0,
         32.0,
+        2.3,
     )
     torch.testing.assert_close(turned[0], expected)
-    left = occupancy_grid(ZERO, ZERO, ZERO, t(0.0), t(10.0), t(0.0), t(2.0), t(2.0), box[-1], 8, 32, 1.0, 4.0)
+    left = occupancy_grid(ZERO, ZERO, ZERO, t(0.0), t(10.0), t(0.0), t(2.0), t(2.0), box[-1], 8, 32, 1.0, 4.0, 1.5)
     assert left[0].nonzero().tolist() == [[r, c] for r in (3, 4) for c in (5, 6)]  # y 9.5 and 10.5 m left
-    absent = occupancy_grid(ZERO, ZERO, ZERO, *box[:-1], ~box[-1], 64, 32, 1.0, 32.0)
+    absent = occupancy_grid(ZERO, ZERO, ZERO, *box[:-1], ~box[-1], 64, 32, 1.0, 32.0, 2.3)
     assert absent.sum() == 0
+
+
+def _grid_by_every_cell(x, y, yaw, bx, by, byaw, length, width, active, rows, cols, cell, ahead):
+    """The occupancy grid by testing every cell centre against every box (the reference)."""
+    forward = ahead - (torch.arange(rows) + 0.5) * cell
+    left = (0.5 * cols - torch.arange(cols) - 0.5) * cell
+    f, lt = forward[:, None].expand(rows, cols).reshape(1, -1), left[None, :].expand(rows, cols).reshape(1, -1)
+    c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    px, py = x[:, None] + c * f - s * lt, y[:, None] + s * f + c * lt
+    dx, dy = px[:, :, None] - bx[:, None, :], py[:, :, None] - by[:, None, :]
+    bc, bs = torch.cos(byaw)[:, None, :], torch.sin(byaw)[:, None, :]
+    inside = (
+        ((bc * dx + bs * dy).abs() <= 0.5 * length[:, None, :])
+        & ((-bs * dx + bc * dy).abs() <= 0.5 * width[:, None, :])
+        & active[:, None, :]
+    )
+    return inside.any(-1).float().view(-1, rows, cols)
+
+
+def test_occupancy_grid_windows_equal_testing_every_cell():
+    """Random scenes: boxes up to 10 x 3 m at any heading, some across the grid's edges, some inactive;
+    the windowed grid equals the every-cell reference (cells at 0.5 m and 1 m, cars turned)."""
+    g = torch.Generator().manual_seed(0)
+    b, k = 32, 12
+    x, y, yaw = torch.rand(b, generator=g) * 50, torch.rand(b, generator=g) * 50, torch.rand(b, generator=g) * 6.3
+    bx = x[:, None] + (torch.rand(b, k, generator=g) - 0.3) * 60
+    by = y[:, None] + (torch.rand(b, k, generator=g) - 0.5) * 30
+    byaw = torch.rand(b, k, generator=g) * 6.3
+    length, width = 0.4 + torch.rand(b, k, generator=g) * 9.6, 0.4 + torch.rand(b, k, generator=g) * 2.6
+    active = torch.rand(b, k, generator=g) < 0.8
+    radius = 0.5 * math.hypot(10.0, 3.0)
+    for rows, cols, cell, ahead in ((64, 24, 1.0, 48.0), (80, 40, 0.5, 30.0)):
+        scene = (x, y, yaw, bx, by, byaw, length, width, active, rows, cols, cell, ahead)
+        expected = _grid_by_every_cell(*scene)
+        assert expected.sum() > 100
+        torch.testing.assert_close(occupancy_grid(*scene, radius), expected)
 
 
 def test_lane_gaps_speeds_and_times_to_collision():

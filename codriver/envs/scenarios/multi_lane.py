@@ -29,6 +29,8 @@ the ego lane, at most ``gap_range_m``), ``ttc_ahead`` (s, at most ``gap_range_m`
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import tensorclass
 
@@ -117,6 +119,9 @@ class MultiLaneScenario(Scenario):
         self.half_width_m = 0.5 * cfg.n_lanes * cfg.lane_width_m
         self.lane_markings_m = lane_markings(bank, cfg.n_lanes, cfg.lane_width_m)
         self.preview_m = torch.tensor(list(cfg.road_preview_m), dtype=torch.float32, device=bank.device)
+        traffic = cfg.traffic
+        widest_m = max(traffic.car_width_m[1], traffic.road_work_width_m[1], traffic.cone_size_m)
+        self.box_radius_m = 0.5 * math.hypot(traffic.max_vehicle_length_m, widest_m)
 
     # -- layout ---------------------------------------------------------------------------------
     def observation_parts(self):
@@ -302,6 +307,7 @@ class MultiLaneScenario(Scenario):
                 cols,
                 cfg.occupancy_cell_m,
                 cfg.occupancy_ahead_m,
+                self.box_radius_m,
             )
             parts.append(grid.flatten(1))
         return torch.cat(parts, -1)

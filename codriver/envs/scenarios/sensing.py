@@ -9,6 +9,7 @@ for the traffic.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
@@ -154,25 +155,44 @@ def occupancy_grid(
     cols: int,
     cell_m: float,
     ahead_m: float,
+    box_radius_m: float,
 ) -> torch.Tensor:
     """[B, rows, cols] bird's-eye occupancy in the car's frame: 1 where a cell's centre lies inside (or
     on the edge of) an active box [B, K], else 0. Row 0 is the farthest ahead (the grid spans
     ``ahead_m`` ahead of the car's centre to rows * cell_m - ahead_m behind it), column 0 the farthest
-    left (the grid is centred laterally on the car)."""
-    device = x_m.device
-    forward = ahead_m - (torch.arange(rows, device=device) + 0.5) * cell_m  # [rows]
-    left = (0.5 * cols - torch.arange(cols, device=device) - 0.5) * cell_m  # [cols]
-    f, lt = forward[:, None].expand(rows, cols).reshape(1, -1), left[None, :].expand(rows, cols).reshape(1, -1)
+    left (the grid is centred laterally on the car). Each box is tested only on the cells of a square
+    window round its own cell, wide enough for a box none of whose points lies farther than
+    ``box_radius_m`` from its centre, and scattered into the grid: [B, K, window] work rather than
+    [B, K, rows x cols]."""
     c, s = torch.cos(yaw_rad)[:, None], torch.sin(yaw_rad)[:, None]
-    cell_x, cell_y = x_m[:, None] + c * f - s * lt, y_m[:, None] + s * f + c * lt  # [B, cells], world frame
-    dx, dy = cell_x[:, :, None] - box_x_m[:, None, :], cell_y[:, :, None] - box_y_m[:, None, :]  # [B, cells, K]
-    cb, sb = torch.cos(box_yaw_rad)[:, None, :], torch.sin(box_yaw_rad)[:, None, :]
-    inside = (
-        ((cb * dx + sb * dy).abs() <= 0.5 * length_m[:, None, :])
-        & ((-sb * dx + cb * dy).abs() <= 0.5 * width_m[:, None, :])
-        & active[:, None, :]
+    dx, dy = box_x_m - x_m[:, None], box_y_m - y_m[:, None]
+    forward, left = c * dx + s * dy, -s * dx + c * dy  # [B, K] box centres in the car's frame
+    row = torch.floor((ahead_m - forward) / cell_m).long()
+    col = torch.floor((0.5 * cols * cell_m - left) / cell_m).long()
+    reach = math.ceil(box_radius_m / cell_m) + 1  # the box's centre may lie anywhere in its cell
+    offsets = torch.arange(-reach, reach + 1, device=x_m.device)
+    square = (*row.shape, offsets.numel(), offsets.numel())
+    cell_row = (row[..., None, None] + offsets[:, None]).expand(square).flatten(-2)  # [B, K, W], W = (2 reach + 1)^2
+    cell_col = (col[..., None, None] + offsets[None, :]).expand(square).flatten(-2)
+    cell_forward = ahead_m - (cell_row + 0.5) * cell_m - forward[..., None]  # from the box's centre
+    cell_left = 0.5 * cols * cell_m - (cell_col + 0.5) * cell_m - left[..., None]
+    rel_c, rel_s = (
+        torch.cos(box_yaw_rad - yaw_rad[:, None])[..., None],
+        torch.sin(box_yaw_rad - yaw_rad[:, None])[..., None],
     )
-    return inside.any(-1).to(torch.float32).view(-1, rows, cols)
+    inside = (
+        ((rel_c * cell_forward + rel_s * cell_left).abs() <= 0.5 * length_m[..., None])
+        & ((-rel_s * cell_forward + rel_c * cell_left).abs() <= 0.5 * width_m[..., None])
+        & active[..., None]
+        & (cell_row >= 0)
+        & (cell_row < rows)
+        & (cell_col >= 0)
+        & (cell_col < cols)
+    )
+    index = torch.where(inside, cell_row * cols + cell_col, 0).flatten(1)
+    grid = torch.zeros(x_m.shape[0], rows * cols, device=x_m.device)
+    grid = grid.scatter_add(1, index, inside.flatten(1).to(grid.dtype))
+    return (grid > 0).to(torch.float32).view(-1, rows, cols)
 
 
 def road_preview(bank: RoadBank, road_idx, s_m, x_m, y_m, yaw_rad, ahead_m: torch.Tensor) -> torch.Tensor:

@@ -49,7 +49,9 @@ def test_traffic_step_and_sensing_compile_without_graph_breaks():
         hit = ego_collides(ex, ey, eyaw, 4.5, 1.8, x, y, yaw, state.length_m, state.width_m, state.active)
         lidar = box_lidar(ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, ray_cos, ray_sin, 100.0)
         feats = nearest_vehicles_features(ex, ey, eyaw, ex * 0 + 20.0, ey, x, y, yaw, vx, vy, state.active, 5)
-        grid = occupancy_grid(ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, 64, 24, 1.0, 48.0)
+        grid = occupancy_grid(
+            ex, ey, eyaw, x, y, yaw, state.length_m, state.width_m, state.active, 64, 24, 1.0, 48.0, 5.3
+        )
         gaps = lane_gaps(state, ego, 3, 3.5, length, closed)
         return state, (hit, lidar, feats, grid) + gaps
 
