@@ -254,22 +254,11 @@ class MultiLaneScenario(Scenario):
         None without a lidar."""
         cfg, car, traffic = self.cfg, drive.vehicle, task.traffic
         x, y, yaw = traffic_world_pose(self.bank, drive.road_idx, traffic)
+        pose = (car.x_m, car.y_m, car.yaw_rad)
+        boxes = (x, y, yaw, traffic.length_m, traffic.width_m, traffic.active)
         parts = []
         if cfg.lidar_rays:
-            hits = box_lidar(
-                car.x_m,
-                car.y_m,
-                car.yaw_rad,
-                x,
-                y,
-                yaw,
-                traffic.length_m,
-                traffic.width_m,
-                traffic.active,
-                self.ray_cos,
-                self.ray_sin,
-                cfg.lidar_range_m,
-            )
+            hits = box_lidar(*pose, *boxes, self.ray_cos, self.ray_sin, cfg.lidar_range_m)
             parts.append(torch.minimum(edge_ranges_m, hits) / cfg.lidar_scale_m)
         vx, vy = traffic_world_velocity(traffic, yaw)
         near = nearest_vehicles_features(
@@ -293,22 +282,8 @@ class MultiLaneScenario(Scenario):
             parts.append(ahead / cfg.lane_width_m)
         if cfg.occupancy_grid:
             rows, cols = cfg.occupancy_grid
-            grid = occupancy_grid(
-                car.x_m,
-                car.y_m,
-                car.yaw_rad,
-                x,
-                y,
-                yaw,
-                traffic.length_m,
-                traffic.width_m,
-                traffic.active,
-                rows,
-                cols,
-                cfg.occupancy_cell_m,
-                cfg.occupancy_ahead_m,
-                self.box_radius_m,
-            )
+            cell, ahead = cfg.occupancy_cell_m, cfg.occupancy_ahead_m
+            grid = occupancy_grid(*pose, *boxes, rows, cols, cell, ahead, self.box_radius_m)
             parts.append(grid.flatten(1))
         return torch.cat(parts, -1)
 
