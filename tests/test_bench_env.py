@@ -34,6 +34,19 @@ def test_env_bench_without_peer_reports_every_slice(tmp_path):
     assert memory["peak_rss_mib"] >= memory["rss_before_env_mib"] > 0 and memory["peak_bytes_per_slot"] >= 0
 
 
+def test_env_bench_with_the_occupancy_grid_steps_and_stores_it(tmp_path):
+    """``--occupancy-grid 8,4``: the benchmarked env observes the grid, and each slot's state holds its
+    8 x 4 float32 cells more than without it."""
+    argv = ["env", "--scenario", "lane_change", "--traffic-vehicles", "6", *TINY, "--no-peer", "--memory-batch", "0"]
+    report = _run(tmp_path, [*argv, "--occupancy-grid", "8,4"])
+    assert "8 x 4 occupancy grid" in report["scenario"] and report["sps_eager_2"] > 0
+    plain, gridded = measure("lane_change", 2), measure("lane_change", 2, occupancy_grid=[8, 4])
+    extra = gridded["state_bytes_per_slot"] - plain["state_bytes_per_slot"]
+    assert extra == 8 * 4 * 4
+    with pytest.raises(ValueError, match="--occupancy-grid: only the traffic scenarios"):
+        bench_main(["env", "--scenario", "race", *TINY, "--no-peer", "--occupancy-grid", "8,4"])
+
+
 def test_env_bench_ratio_is_the_median_of_per_round_ratios(tmp_path):
     pytest.importorskip("highway_env", reason="highway-env is the [bench] extra: pip install codriver[bench]")
     report = _run(tmp_path, ["env", "--scenario", "race", *TINY, "--memory-batch", "0"])

@@ -113,7 +113,7 @@ LOGGER_FILES = {"mcap": "run.mcap", "csv": "csv/scalars/train/x.csv", "tensorboa
 
 WINDOW_HUMANS = ("keyboard", "wheel")
 """Human options that open a pygame window (the [human] extra; tests/window skips without it)."""
-OPTION_NEEDS = {"lane_change_cnn": ["env=lane_change", "env.occupancy_grid=[8,4]", "env.occupancy_ahead_m=6"]}
+OPTION_NEEDS = {"lane_change_cnn": ["env=lane_change", "env.occupancy_grid=[8,4]"]}
 """Overrides an option needs: the CNN reads the traffic scenarios' occupancy grid."""
 
 

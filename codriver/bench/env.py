@@ -39,9 +39,15 @@ PEERS = {"race": ("racetrack-v0", RACETRACK_CONFIG), "lane_change": ("highway-fa
 """Scenario -> (highway-env id, config; None keeps the env's defaults)."""
 
 
-def scenario_overrides(scenario: str, traffic_vehicles: int) -> dict:
-    """``make_env`` overrides of a benchmarked scenario: K traffic vehicles for the traffic scenarios."""
-    return {"traffic": {"max_vehicles": traffic_vehicles}} if scenario != "race" else {}
+def scenario_overrides(scenario: str, traffic_vehicles: int, occupancy_grid: str = "") -> dict:
+    """``make_env`` overrides of a benchmarked scenario: K traffic vehicles for the traffic scenarios,
+    and their occupancy grid ("ROWS,COLS"; empty: none)."""
+    if scenario == "race":
+        if occupancy_grid:
+            raise ValueError("--occupancy-grid: only the traffic scenarios have an occupancy grid")
+        return {}
+    grid = [int(n) for n in occupancy_grid.split(",")] if occupancy_grid else []
+    return {"traffic": {"max_vehicles": traffic_vehicles}, **({"occupancy_grid": grid} if grid else {})}
 
 
 def peer_stepper(scenario: str, seed: int = 0):
@@ -146,6 +152,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``codriver-bench env`` (also parsed by ``codriver-bench gpu``)."""
     parser.add_argument("--scenario", choices=sorted(PEERS), default="race")
     parser.add_argument("--traffic-vehicles", type=int, default=20, help="K, traffic vehicles per env (lane_change)")
+    parser.add_argument(
+        "--occupancy-grid", default="", help="ROWS,COLS: observe the traffic occupancy grid too (lane_change)"
+    )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batch-sizes", default="1,64,1024,4096")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds (ours, peer) per case")
@@ -164,10 +173,11 @@ def run_env_bench(args) -> dict:
     torch.set_num_threads(args.threads)
     batches = [int(b) for b in args.batch_sizes.split(",")]
     modes = [m for m, off in (("eager", args.no_eager), ("compiled", args.no_compile)) if not off]
-    overrides = scenario_overrides(args.scenario, args.traffic_vehicles)
+    overrides = scenario_overrides(args.scenario, args.traffic_vehicles, args.occupancy_grid)
+    grid = f", a {args.occupancy_grid.replace(',', ' x ')} occupancy grid" if args.occupancy_grid else ""
     described = {
         "race": "race, 17-ray lidar, grand_prix track, random actions",
-        "lane_change": f"lane_change, {args.traffic_vehicles} traffic vehicles, random actions",
+        "lane_change": f"lane_change, {args.traffic_vehicles} traffic vehicles{grid}, random actions",
     }
     peer_id = PEERS[args.scenario][0]
     report = {
@@ -205,7 +215,7 @@ def run_env_bench(args) -> dict:
         report["peer_sps"] = round(sorted(peer_rates)[len(peer_rates) // 2], 1)
     if args.memory_batch:
         report["memory"] = measure_in_subprocess(
-            args.scenario, args.memory_batch, args.device, args.threads, args.traffic_vehicles
+            args.scenario, args.memory_batch, args.device, args.threads, args.traffic_vehicles, args.occupancy_grid
         )
         m = report["memory"]
         print(

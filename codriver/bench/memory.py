@@ -58,10 +58,12 @@ def measure(scenario: str, batch: int, device: str = "cpu", **overrides) -> dict
     return report
 
 
-def measure_in_subprocess(scenario: str, batch: int, device: str, threads: int, traffic_vehicles: int) -> dict:
+def measure_in_subprocess(
+    scenario: str, batch: int, device: str, threads: int, traffic_vehicles: int, occupancy_grid: str = ""
+) -> dict:
     """``measure`` in a fresh Python process (``python -m codriver.bench.memory``)."""
     cmd = [sys.executable, "-m", "codriver.bench.memory", scenario, str(batch), "--device", device]
-    cmd += ["--threads", str(threads), "--traffic-vehicles", str(traffic_vehicles)]
+    cmd += ["--threads", str(threads), "--traffic-vehicles", str(traffic_vehicles), "--occupancy-grid", occupancy_grid]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"memory benchmark {' '.join(cmd[2:])} failed:\n{done.stderr[-2000:]}")
@@ -77,13 +79,11 @@ def main(argv=None) -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--traffic-vehicles", type=int, default=20)
+    parser.add_argument("--occupancy-grid", default="")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    print(
-        json.dumps(
-            measure(args.scenario, args.batch, args.device, **scenario_overrides(args.scenario, args.traffic_vehicles))
-        )
-    )
+    overrides = scenario_overrides(args.scenario, args.traffic_vehicles, args.occupancy_grid)
+    print(json.dumps(measure(args.scenario, args.batch, args.device, **overrides)))
 
 
 if __name__ == "__main__":

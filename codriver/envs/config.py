@@ -173,8 +173,9 @@ class MultiLaneConfig(ScenarioConfig):
     (``network.grid``); empty: no grid. The lane-change paper's policy drove from a 160 x 80 camera."""
     occupancy_cell_m: float = 1.0
     """Side of a grid cell (m)."""
-    occupancy_ahead_m: float = 48.0
-    """The grid reaches this far ahead of the ego car's centre, the rest of its rows behind it."""
+    occupancy_ahead_m: Optional[float] = None
+    """The grid reaches this far ahead of the ego car's centre, the rest of its rows behind it; None:
+    three quarters of its length (rows x cell)."""
     start_s_m: float = 20.0
     """The ego car starts this far along the road, centred in its start lane."""
     desired_speed_mps: float = 15.0
@@ -191,6 +192,8 @@ class MultiLaneConfig(ScenarioConfig):
         grid = list(self.occupancy_grid)
         if grid and (len(grid) != 2 or any(not isinstance(n, int) or n < 1 for n in grid)):
             raise ValueError(f"occupancy_grid must be [] or [rows, cols] of positive integers, got {grid}")
+        if grid and self.occupancy_ahead_m is None:
+            self.occupancy_ahead_m = 0.75 * grid[0] * self.occupancy_cell_m
         if grid and not (self.occupancy_cell_m > 0 and 0 < self.occupancy_ahead_m <= grid[0] * self.occupancy_cell_m):
             raise ValueError(
                 f"occupancy_cell_m must be > 0 and occupancy_ahead_m in (0, rows x cell = "

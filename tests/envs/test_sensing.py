@@ -172,9 +172,9 @@ def test_lane_change_occupancy_part_marks_every_nearest_vehicle_in_its_window():
     from codriver.envs.factory import make_env
     from codriver.envs.scenarios.sensing import POSITION_SCALE_M
 
-    rows, cols, cell, ahead = 40, 16, 1.0, 30.0
+    rows, cols, cell, ahead = 40, 16, 1.0, 30.0  # by default three quarters of the grid lie ahead
     plain = make_env("lane_change", batch_size=16, seed=3)
-    gridded = make_env("lane_change", batch_size=16, seed=3, occupancy_grid=[rows, cols], occupancy_ahead_m=ahead)
+    gridded = make_env("lane_change", batch_size=16, seed=3, occupancy_grid=[rows, cols])
     layout = gridded.observation_layout()
     assert list(layout)[-1] == "occupancy" and layout["occupancy"].stop - layout["occupancy"].start == rows * cols
     obs, base = gridded.reset()["observation"], plain.reset()["observation"]
