@@ -149,10 +149,10 @@ def spawn_traffic(
         v0 * _between(cfg.initial_speed_fraction, draw(_SPEED_FRACTION)),
         torch.where(kind == KIND_MOVING_OBSTACLE, _between(cfg.moving_obstacle_speed_mps, draw(_MOVING_SPEED)), 0.0),
     )
-    geometry = (road_length_m, closed, cfg.spawn_decel_mps2, cfg.max_vehicle_length_m)
+    b, longest = cfg.spawn_decel_mps2, cfg.max_vehicle_length_m
     if ego_speed_mps is None:
-        reach = _stopping_reach(s, length, lane, speed, active, *geometry)
-        speed = _spawn_speed_cap(reach, speed, active & (kind == KIND_CAR))
+        gaps = _stopping_gaps(s, length, lane, active, road_length_m, closed, longest)
+        speed = _spawn_speed_cap(_stopping_reach(gaps, speed, b), speed, active & (kind == KIND_CAR))
     else:  # the ego car is one more vehicle, ahead of those behind it and behind those ahead of it
 
         def with_ego(x, ego_value):
@@ -160,14 +160,14 @@ def spawn_traffic(
             return torch.cat([x, column[:, None]], 1)
 
         poses = (with_ego(s, ego_s_m), with_ego(length, ego_length_m), with_ego(lane, ego_lane))
-        present = with_ego(active, True)
+        gaps = _stopping_gaps(*poses, with_ego(active, True), road_length_m, closed, longest)
         speeds = with_ego(speed, ego_speed_mps)
         speeds = _spawn_speed_cap(
-            _stopping_reach(*poses, speeds, present, *geometry), speeds, with_ego(active & (kind == KIND_CAR), False)
+            _stopping_reach(gaps, speeds, b), speeds, with_ego(active & (kind == KIND_CAR), False)
         )
         speed = speeds[:, :k_max]
         # the ego car cannot be slowed: a vehicle it could not stop behind is not spawned
-        ego_reach = _stopping_reach(*poses, speeds, present, *geometry)[:, k_max, :k_max]
+        ego_reach = _stopping_reach(gaps, speeds, b)[:, k_max, :k_max]
         active = active & (ego_reach >= speeds[:, k_max : k_max + 1] ** 2)
     s = torch.where(closed_b, torch.remainder(s, length_b), s)
     d = lane_center_d_m(lane.to(torch.float32), n_lanes_b, lane_width_m)
@@ -199,19 +199,23 @@ def spawn_traffic(
     )
 
 
-def _stopping_reach(
-    s_m, length_m, lane, speed_mps, present, road_length_m, closed, decel_mps2: float, longest_m: float
-) -> torch.Tensor:
-    """[B, k, j] v_j^2 + 2 b max(G_kj, 0): the largest squared speed at which vehicle k can stop at
-    ``decel_mps2`` behind vehicle j ahead in its lane stopping at it too (inf where j is not ahead of k
-    in its lane); [B, J] inputs; on circuits "ahead" wraps round."""
+def _stopping_gaps(s_m, length_m, lane, present, road_length_m, closed, longest_m: float) -> torch.Tensor:
+    """[B, k, j] G_kj: the gap from vehicle k to vehicle j ahead in its lane less the longest vehicle
+    length for each vehicle between them (inf where j is not ahead of k in its lane); [B, J] inputs;
+    on circuits "ahead" wraps round."""
     delta = s_m[:, None, :] - s_m[:, :, None]  # [B, k, j]
     wrap = closed[:, None, None]
     fwd = torch.where(wrap, torch.remainder(delta, road_length_m[:, None, None]), delta)
     ahead = present[:, None, :] & (lane[:, None, :] == lane[:, :, None]) & (fwd > 0)
     between = (ahead[:, :, None, :] & (fwd[:, :, None, :] < fwd[:, :, :, None])).sum(-1)  # [B, k, j]
     gap = (fwd - 0.5 * (length_m[:, None, :] + length_m[:, :, None]) - between * longest_m).clamp(min=0.0)
-    return torch.where(ahead, speed_mps[:, None, :] ** 2 + 2.0 * decel_mps2 * gap, float("inf"))
+    return torch.where(ahead, gap, float("inf"))
+
+
+def _stopping_reach(gaps: torch.Tensor, speed_mps, decel_mps2: float) -> torch.Tensor:
+    """[B, k, j] v_j^2 + 2 b G_kj: the largest squared speed at which vehicle k can stop at ``decel_mps2``
+    behind vehicle j stopping at it too (inf where j is not ahead of k)."""
+    return speed_mps[:, None, :] ** 2 + 2.0 * decel_mps2 * gaps
 
 
 def _spawn_speed_cap(reach: torch.Tensor, speed_mps, capped) -> torch.Tensor:
