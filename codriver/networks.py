@@ -9,6 +9,11 @@
   and a Q(s, a) ``ValueOperator``. A ``shared`` trunk has no meaning between an actor and a Q-net
   with different inputs, so for TD3 the ``shared`` sizes become the first layers of each.
 
+``precision="bfloat16"`` runs every MLP's hidden layers under CPU or CUDA autocast (bf16 matrix
+products, fp32 weights and gradients) and its last linear layer in fp32, so values and action means keep
+fp32 resolution; the state dict is the fp32 network's, so a checkpoint loads at either precision. A
+``GridEncoder``'s convolutions stay fp32.
+
 With ``conv_channels``, every network first passes the observation's trailing ``grid`` ([rows, cols]
 columns, e.g. the traffic scenarios' ``occupancy`` part) through a TorchRL ``ConvNet`` (3 x 3
 kernels, stride 2) and the MLP sees the other columns followed by the flattened feature maps.
@@ -49,6 +54,7 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {
     "silu": nn.SiLU,
     "leaky_relu": nn.LeakyReLU,
 }
+PRECISIONS: dict[str, torch.dtype] = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 HIDDEN = "hidden"
 """Key of the shared trunk's output when ``shared`` layers exist."""
 
@@ -86,6 +92,7 @@ class NetworkSpec:
     log_std_init: float = 0.0
     grid: list[int] = field(default_factory=list)
     conv_channels: list[int] = field(default_factory=list)
+    precision: str = "float32"
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
@@ -95,6 +102,8 @@ class NetworkSpec:
         self.critic = _check_sizes("critic", self.critic)
         self.conv_channels = _check_sizes("conv_channels", self.conv_channels)
         self.grid = _check_sizes("grid", self.grid)
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"network.precision: unknown {self.precision!r}; choose one of {sorted(PRECISIONS)}")
         if self.conv_channels and len(self.grid) != 2:
             raise ValueError(
                 f"network.conv_channels needs network.grid = [rows, cols] (the env's occupancy_grid), got {self.grid}"
@@ -128,7 +137,8 @@ class NetworkSpec:
         )
         if self.orthogonal_init:
             _orthogonal_(net, self._hidden_gain, self._hidden_gain if activate_last_layer else out_gain)
-        return net
+        dtype = PRECISIONS[self.precision]
+        return net if dtype == torch.float32 else AutocastHiddenLayers(net, dtype)
 
     # ---------------------------------------------------------------- PPO (on-policy)
     def ppo_actor_critic(self, obs_dim: int, action_spec: Bounded) -> tuple[ProbabilisticActor, TensorDictModule]:
@@ -188,6 +198,27 @@ class NetworkSpec:
         features = obs_dim if encoder is None else encoder.out_features
         net = self.mlp(features + action_dim, 1, self.shared + self.critic, 1.0)
         return ValueOperator(_ConcatMLP(net, encoder), in_keys=[OBSERVATION, ACTION])
+
+
+class AutocastHiddenLayers(nn.Sequential):
+    """A ``Sequential`` MLP whose layers before its last ``nn.Linear`` run under autocast to ``dtype``
+    (on the input's device type) and whose last linear layer and what follows it run in fp32. It holds
+    the MLP's own children under their own names, so its state dict is the MLP's."""
+
+    def __init__(self, mlp: nn.Sequential, dtype: torch.dtype):
+        super().__init__(*mlp)
+        self.dtype = dtype
+        self.split = max(i for i, layer in enumerate(self) if isinstance(layer, nn.Linear))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        layers = list(self)
+        with torch.autocast(x.device.type, dtype=self.dtype):
+            for layer in layers[: self.split]:
+                x = layer(x)
+        x = x.float()
+        for layer in layers[self.split :]:
+            x = layer(x)
+        return x
 
 
 class GridEncoder(nn.Module):

@@ -72,6 +72,7 @@ def test_td3_actor_and_qvalue():
         ({"activation": "swishy"}, "network.activation"),
         ({"actor": [64, 0]}, "network.actor"),
         ({"shared": [-3]}, "network.shared"),
+        ({"precision": "float16"}, "network.precision"),
     ],
 )
 def test_bad_spec_names_the_field(kwargs, match):
@@ -142,3 +143,67 @@ def test_grid_larger_than_the_observation_is_refused():
         ValueError, match=r"network.grid = \[8, 6\] needs 48 observation columns; the observation has 40"
     ):
         NetworkSpec(grid=[8, 6], conv_channels=[4]).ppo_actor_critic(40, SPEC)
+
+
+def _families(precision: str, seed: int = 0):
+    """Every network a run builds (separate and shared PPO, TD3 actor, Q-net) at ``precision``."""
+    torch.manual_seed(seed)
+    separate = NetworkSpec(actor=[64, 64], critic=[64, 64], precision=precision).ppo_actor_critic(7, SPEC)
+    shared = NetworkSpec(shared=[64, 64], actor=[32], critic=[32], precision=precision).ppo_actor_critic(7, SPEC)
+    td3 = NetworkSpec(actor=[64, 64], critic=[64, 64], precision=precision)
+    return {
+        "ppo_actor": separate[0],
+        "ppo_critic": separate[1],
+        "shared_actor": shared[0],
+        "shared_critic": shared[1],
+        "td3_actor": td3.td3_actor(7, SPEC),
+        "qvalue": td3.qvalue(7, 2),
+    }
+
+
+def _outputs(module, td):
+    out = module(td.clone())
+    key = {"state_value", "state_action_value", "loc", "param"} & set(out.keys())
+    return out[key.pop()]
+
+
+def test_bfloat16_networks_load_the_fp32_state_dict_and_agree_within_bf16_resolution():
+    full, half = _families("float32"), _families("bfloat16", seed=1)
+    td = TensorDict({"observation": torch.randn(256, 7), "action": torch.rand(256, 2)}, [256])
+    for name, module in full.items():
+        assert list(half[name].state_dict()) == list(module.state_dict()), name
+        half[name].load_state_dict(module.state_dict())
+        expected, got = _outputs(module, td), _outputs(half[name], td)
+        assert got.dtype == torch.float32, name
+        error = (got - expected).abs().max() / expected.abs().max()
+        # bf16 keeps 8 significant bits (relative rounding 2^-9 per product); the fp32 network's outputs
+        # are not reproduced exactly, so the bf16 products did run
+        assert 0 < error < 0.03, (name, error)
+
+
+def _linear_output_dtypes(module, td) -> list[torch.dtype]:
+    """The output dtype of each ``nn.Linear`` of ``module`` in order, over one forward and backward pass."""
+    linears = [m for m in module.modules() if isinstance(m, nn.Linear)]
+    dtypes = {}
+
+    def record(layer, inputs, output):
+        dtypes[linears.index(layer)] = output.dtype
+
+    hooks = [m.register_forward_hook(record) for m in linears]
+    _outputs(module, td).square().mean().backward()
+    for hook in hooks:
+        hook.remove()
+    return [dtypes[j] for j in range(len(linears))]
+
+
+def test_bfloat16_hidden_layers_run_in_bf16_the_last_linear_in_fp32_and_gradients_stay_fp32():
+    full, half = _families("float32"), _families("bfloat16")
+    td = TensorDict({"observation": torch.randn(512, 7), "action": torch.rand(512, 2)}, [512])
+    for name in ("ppo_critic", "qvalue", "td3_actor"):
+        dtypes = _linear_output_dtypes(half[name], td)
+        assert dtypes == [torch.bfloat16] * (len(dtypes) - 1) + [torch.float32], name
+        _outputs(full[name], td).square().mean().backward()
+        for p32, p16 in zip(full[name].parameters(), half[name].parameters()):
+            assert p16.grad.dtype == torch.float32
+            cosine = torch.nn.functional.cosine_similarity(p32.grad.flatten(), p16.grad.flatten(), dim=0)
+            assert cosine > 0.99, (name, p16.shape, cosine)

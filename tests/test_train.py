@@ -21,7 +21,10 @@ from omegaconf import OmegaConf, open_dict
 
 from codriver.checkpoint import load_checkpoint
 from codriver.config import TrainSchema, conf_dir, register
+from codriver.envs import make_env
+from codriver.eval.evaluate import build_policy
 from codriver.logger.reader import read_attachments, read_metadata, read_scalars
+from codriver.networks import AutocastHiddenLayers
 from codriver.train import run
 from codriver.training import common
 
@@ -77,6 +80,21 @@ def test_smoke_run_every_algo(algo, tmp_path, capsys):
     config = OmegaConf.create(read_attachments(tmp_path / "run.mcap")["config.yaml"].decode())
     assert config.algo.name == algo
     assert read_metadata(tmp_path / "run.mcap")["run"]["git_revision"]
+
+
+@pytest.mark.parametrize("algo", ["ppo", "td3"])
+def test_bfloat16_networks_train_and_their_checkpoint_loads_at_fp32(algo, tmp_path):
+    cfg = _compose([f"algo={algo}", "network.precision=bfloat16", *_small(algo)])
+    run(cfg, tmp_path)
+    loss = read_scalars(tmp_path / "run.mcap")[f"/train/{LOSS_TOPIC[algo]}"]
+    assert len(loss.values) >= 1 and torch.isfinite(torch.as_tensor(loss.values)).all()
+    state = load_checkpoint(tmp_path, "last")
+    with open_dict(cfg):
+        cfg.network.precision = "float32"
+    env = make_env(cfg.env.scenario, batch_size=1)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    policy = build_policy(cfg, state, obs_dim, env.action_spec_unbatched, torch.device("cpu"))
+    assert not any(isinstance(m, AutocastHiddenLayers) for m in policy.modules())
 
 
 def test_a_lap_time_best_metric_keeps_the_last_checkpoint_as_best_until_a_lap(tmp_path):

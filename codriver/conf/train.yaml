@@ -117,6 +117,7 @@ hydra:
                                  (algo.pretrain.demonstrations.noise_std=0.3: DART demonstrations;
                                  algo.pretrain.dagger.rounds=2: DAgger rounds on the clone's own states)
         network.<field>=...      layer sizes and activation, e.g. network.actor=[256,256]
+        network.precision=bfloat16  bf16 hidden layers (autocast), fp32 heads and weights; see docs/results.md
         collector.<field>=...    batch: collector.num_envs=64 collector.steps_per_env=32
         logger.<field>=...       e.g. logger.flush_every_s=10
         human.<field>=...        the simulated human, e.g. human.delay_steps=4
