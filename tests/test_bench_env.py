@@ -81,7 +81,8 @@ def test_gpu_bench_plumbing_on_cpu(tmp_path):
     report = _run(
         tmp_path,
         ["gpu", "--device", "cpu", "--scenarios", "race", *TINY[:6], "--threads", "1", "--no-compile"]
-        + ["--memory-batch", "4", "--ppo-num-envs", "4", "--ppo-steps", "8", "--ppo-rounds", "1"],
+        + ["--memory-batch", "4", "--ppo-num-envs", "4", "--ppo-steps", "8", "--ppo-rounds", "1"]
+        + ["network.precision=bfloat16"],
     )
     assert report["device"] == "cpu"
     env = report["env"]["race"]
@@ -89,3 +90,4 @@ def test_gpu_bench_plumbing_on_cpu(tmp_path):
     assert ("ratio_eager_2" in env) != ("peer" in report["skipped"])
     case = report["ppo"]["cases"]["4"]
     assert case["frames_per_iteration"] == 32 and case["codriver"]["fps"] > 0
+    assert case["network"]["precision"] == "bfloat16"  # the overrides reach the PPO benchmark

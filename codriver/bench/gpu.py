@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ppo-steps", type=int, default=32, help="T: steps per env per rollout")
     parser.add_argument("--ppo-rounds", type=int, default=3, help="interleaved PPO rounds against SB3")
     parser.add_argument("--json", default=None, help="also write every figure to this JSON file")
+    parser.add_argument(
+        "ppo_overrides",
+        nargs="*",
+        help="Hydra overrides of the PPO benchmark's codriver side, e.g. network.precision=bfloat16",
+    )
 
 
 def _parse(add, argv: list[str]) -> argparse.Namespace:
@@ -76,7 +81,8 @@ def run_gpu_bench(args) -> dict:
                 str(args.slice_seconds),
                 "--no-compile" if args.no_compile else "--compile",
             ]
-            + common,
+            + common
+            + list(args.ppo_overrides),
         )
         print(f"== PPO benchmark: B = {args.ppo_num_envs} on {device}", flush=True)
         report["ppo"] = ppo_bench.run(ppo_args)

@@ -253,7 +253,13 @@ def run(args: argparse.Namespace) -> dict:
         return {
             "minibatch_size": cfg.algo.minibatch_size,
             "epochs": cfg.algo.epochs,
-            "network": {"actor": list(net.actor), "critic": list(net.critic), "activation": net.activation},
+            "network": {
+                "actor": list(net.actor),
+                "critic": list(net.critic),
+                "activation": net.activation,
+                "precision": net.precision,
+            },
+            "compile_update": cfg.algo.compile_update,
         }
 
     def sides_of(cfg: DictConfig, run_dir: str) -> dict:

@@ -312,7 +312,9 @@ def run(args: argparse.Namespace) -> dict:
                 "actor": list(net.actor),
                 "critic": list(net.critic),
                 "activation": net.activation,
+                "precision": net.precision,
             },
+            "compile_update": algo.compile_update,
         }
 
     def sides_of(cfg: DictConfig, run_dir: str) -> dict:
