@@ -11,8 +11,8 @@
 
 ``precision="bfloat16"`` runs every MLP's hidden layers under CPU or CUDA autocast (bf16 matrix
 products, fp32 weights and gradients) and its last linear layer in fp32, so values and action means keep
-fp32 resolution; the state dict is the fp32 network's, so a checkpoint loads at either precision. A
-``GridEncoder``'s convolutions stay fp32.
+fp32 resolution; a ``GridEncoder``'s convolutions run under autocast too. The state dict is the fp32
+network's, so a checkpoint loads at either precision.
 
 With ``conv_channels``, every network first passes the observation's trailing ``grid`` ([rows, cols]
 columns, e.g. the traffic scenarios' ``occupancy`` part) through a TorchRL ``ConvNet`` (3 x 3
@@ -121,8 +121,12 @@ class NetworkSpec:
         """``mlp`` on the observation, behind a ``GridEncoder`` when ``conv_channels`` are set."""
         if not self.conv_channels:
             return self.mlp(obs_dim, out_features, cells, out_gain, **kwargs)
-        encoder = GridEncoder(obs_dim, *self.grid, self.conv_channels, self._act)
+        encoder = self.grid_encoder(obs_dim)
         return nn.Sequential(encoder, self.mlp(encoder.out_features, out_features, cells, out_gain, **kwargs))
+
+    def grid_encoder(self, obs_dim: int) -> GridEncoder:
+        """The ``GridEncoder`` of this spec's ``grid`` and ``conv_channels`` at its ``precision``."""
+        return GridEncoder(obs_dim, *self.grid, self.conv_channels, self._act, PRECISIONS[self.precision])
 
     def mlp(
         self, in_features: int, out_features: int, cells: list[int], out_gain: float, activate_last_layer: bool = False
@@ -194,7 +198,7 @@ class NetworkSpec:
 
     def qvalue(self, obs_dim: int, action_dim: int) -> ValueOperator:
         """Q(s, a) on ``OBSERVATION`` and ``ACTION``, written to ``state_action_value``."""
-        encoder = GridEncoder(obs_dim, *self.grid, self.conv_channels, self._act) if self.conv_channels else None
+        encoder = self.grid_encoder(obs_dim) if self.conv_channels else None
         features = obs_dim if encoder is None else encoder.out_features
         net = self.mlp(features + action_dim, 1, self.shared + self.critic, 1.0)
         return ValueOperator(_ConcatMLP(net, encoder), in_keys=[OBSERVATION, ACTION])
@@ -224,14 +228,23 @@ class AutocastHiddenLayers(nn.Sequential):
 class GridEncoder(nn.Module):
     """[..., F] observations whose last rows x cols columns are a grid (row-major) -> [..., F - rows x
     cols + C]: the other columns, then the grid's feature maps from a ``ConvNet`` (3 x 3 kernels,
-    stride 2, padding 1, ``channels`` per layer), flattened to C values."""
+    stride 2, padding 1, ``channels`` per layer), flattened to C values; the convolutions run under
+    autocast to ``dtype`` unless it is fp32, and the feature maps come out fp32."""
 
-    def __init__(self, obs_dim: int, rows: int, cols: int, channels: list[int], activation: type[nn.Module]):
+    def __init__(
+        self,
+        obs_dim: int,
+        rows: int,
+        cols: int,
+        channels: list[int],
+        activation: type[nn.Module],
+        dtype: torch.dtype = torch.float32,
+    ):
         super().__init__()
         if rows * cols > obs_dim:
             grid = f"network.grid = [{rows}, {cols}]"
             raise ValueError(f"{grid} needs {rows * cols} observation columns; the observation has {obs_dim}")
-        self.rows, self.cols, self.flat = rows, cols, obs_dim - rows * cols
+        self.rows, self.cols, self.flat, self.dtype = rows, cols, obs_dim - rows * cols, dtype
         self.conv = ConvNet(
             in_features=1, num_cells=list(channels), kernel_sizes=3, strides=2, paddings=1, activation_class=activation
         )
@@ -241,7 +254,9 @@ class GridEncoder(nn.Module):
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         lead = observation.shape[:-1]
         grid = observation[..., self.flat :].reshape(-1, 1, self.rows, self.cols)
-        return torch.cat([observation[..., : self.flat], self.conv(grid).reshape(*lead, -1)], -1)
+        with torch.autocast(grid.device.type, dtype=self.dtype, enabled=self.dtype != torch.float32):
+            features = self.conv(grid)
+        return torch.cat([observation[..., : self.flat], features.float().reshape(*lead, -1)], -1)
 
 
 class _ConcatMLP(nn.Module):

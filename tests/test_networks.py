@@ -181,9 +181,9 @@ def test_bfloat16_networks_load_the_fp32_state_dict_and_agree_within_bf16_resolu
         assert 0 < error < 0.03, (name, error)
 
 
-def _linear_output_dtypes(module, td) -> list[torch.dtype]:
-    """The output dtype of each ``nn.Linear`` of ``module`` in order, over one forward and backward pass."""
-    linears = [m for m in module.modules() if isinstance(m, nn.Linear)]
+def _layer_output_dtypes(module, td, kind=nn.Linear) -> list[torch.dtype]:
+    """The output dtype of each ``kind`` layer of ``module`` in order, over one forward and backward pass."""
+    linears = [m for m in module.modules() if isinstance(m, kind)]
     dtypes = {}
 
     def record(layer, inputs, output):
@@ -200,10 +200,25 @@ def test_bfloat16_hidden_layers_run_in_bf16_the_last_linear_in_fp32_and_gradient
     full, half = _families("float32"), _families("bfloat16")
     td = TensorDict({"observation": torch.randn(512, 7), "action": torch.rand(512, 2)}, [512])
     for name in ("ppo_critic", "qvalue", "td3_actor"):
-        dtypes = _linear_output_dtypes(half[name], td)
+        dtypes = _layer_output_dtypes(half[name], td)
         assert dtypes == [torch.bfloat16] * (len(dtypes) - 1) + [torch.float32], name
         _outputs(full[name], td).square().mean().backward()
         for p32, p16 in zip(full[name].parameters(), half[name].parameters()):
             assert p16.grad.dtype == torch.float32
             cosine = torch.nn.functional.cosine_similarity(p32.grad.flatten(), p16.grad.flatten(), dim=0)
             assert cosine > 0.99, (name, p16.shape, cosine)
+
+
+def test_bfloat16_cnn_networks_convolve_in_bf16_and_load_the_fp32_state_dict():
+    def build(precision):
+        torch.manual_seed(0)
+        net = NetworkSpec(actor=[16], critic=[16], grid=[8, 6], conv_channels=[4, 8], precision=precision)
+        return net.ppo_actor_critic(53, SPEC)[1], net.qvalue(53, 2)
+
+    td = TensorDict({"observation": _grid_obs(64), "action": torch.rand(64, 2)}, [64])
+    for full, half in zip(build("float32"), build("bfloat16")):
+        half.load_state_dict(full.state_dict())
+        assert _layer_output_dtypes(half, td, nn.Conv2d) == [torch.bfloat16, torch.bfloat16]
+        expected, got = _outputs(full, td), _outputs(half, td)
+        error = (got - expected).abs().max() / expected.abs().max()
+        assert got.dtype == torch.float32 and 0 < error < 0.05, error
