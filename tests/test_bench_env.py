@@ -45,6 +45,8 @@ def test_env_bench_with_the_occupancy_grid_steps_and_stores_it(tmp_path):
     assert extra == 8 * 4 * 4
     with pytest.raises(ValueError, match="--occupancy-grid: only the traffic scenarios"):
         bench_main(["env", "--scenario", "race", *TINY, "--no-peer", "--occupancy-grid", "8,4"])
+    with pytest.raises(ValueError, match=r"--occupancy-grid must be ROWS,COLS \(two integers\), got '8x4'"):
+        bench_main(["env", "--scenario", "lane_change", *TINY, "--no-peer", "--occupancy-grid", "8x4"])
 
 
 def test_env_bench_ratio_is_the_median_of_per_round_ratios(tmp_path):

@@ -46,7 +46,10 @@ def scenario_overrides(scenario: str, traffic_vehicles: int, occupancy_grid: str
         if occupancy_grid:
             raise ValueError("--occupancy-grid: only the traffic scenarios have an occupancy grid")
         return {}
-    grid = [int(n) for n in occupancy_grid.split(",")] if occupancy_grid else []
+    try:
+        grid = [int(n) for n in occupancy_grid.split(",")] if occupancy_grid else []
+    except ValueError:
+        raise ValueError(f"--occupancy-grid must be ROWS,COLS (two integers), got {occupancy_grid!r}") from None
     return {"traffic": {"max_vehicles": traffic_vehicles}, **({"occupancy_grid": grid} if grid else {})}
 
 
