@@ -19,7 +19,8 @@ Per step, on the env's own state (privileged, like ``AutopilotExpert``):
   called off only while the car's centre is still in its lane and the new lane's gaps fail the
   acceptance test at ``abort_fraction`` of its margins;
 - lateral: the lateral reference moves toward the chosen lane's centre at ``lateral_speed_mps``,
-  and pure pursuit steers toward the reference ``lookahead_m`` + ``lookahead_time_s`` x speed ahead.
+  no farther than ``max_reference_lead_m`` from the car, and pure pursuit steers toward the reference
+  ``lookahead_m`` + ``lookahead_time_s`` x speed ahead.
 
 The chosen lane and the reference restart from where the car is at an episode's start and wherever
 the car is more than one lane from the chosen lane: the expert's own lane changes never get there,
@@ -74,14 +75,20 @@ class LaneExpertParams:
     lane_margin_m: float = 0.1
     """Lateral margin on each side of the car's body centred in a lane, when searching that lane."""
     lateral_speed_mps: float = 1.2
+    max_reference_lead_m: float | None = None
+    """The lateral reference stays within this of the car (m; None: unbounded). A car that does not
+    follow the reference (one standing, or a driver the expert labels) is then steered at the gain of
+    a lane change in progress, not toward a lane centre metres away at full lock."""
     lookahead_m: float = 6.0
     lookahead_time_s: float = 0.6
 
 
-LANE_EXPERT_PARAMS = {"lane_change": LaneExpertParams(target_bias_mps=5.0)}
+LANE_EXPERT_PARAMS = {"lane_change": LaneExpertParams(target_bias_mps=5.0, max_reference_lead_m=1.5)}
 """Scenario-specific parameters (others: ``LaneExpertParams()``): the lane-change task asks for its
 target lane, so reaching it outweighs the speed of a faster lane; overtaking's target lane is the
-right lane it starts in, a keep-right rule."""
+right lane it starts in, a keep-right rule. The lane-change expert labels a PPO actor's DAgger
+rounds: its reference stays within 1.5 m of the car, about the 99th percentile of its lead when it
+drives itself."""
 
 FOLLOWER = IdmParams(*(torch.tensor(v) for v in (30.0, 1.5, 2.0, 1.0, 1.5)))
 """IDM parameters the expert assumes for a follower in a neighbouring lane (Treiber's typical values)."""
@@ -229,6 +236,9 @@ class LaneExpert:
         centre = lane_center_d_m(self.lane_cmd.to(torch.float32), cfg.n_lanes, cfg.lane_width_m)
         step = p.lateral_speed_mps * cfg.dt_s
         self.ref_d_m = self.ref_d_m + (centre - self.ref_d_m).clamp(-step, step)
+        if p.max_reference_lead_m is not None:
+            lead = p.max_reference_lead_m
+            self.ref_d_m = drive.d_m + (self.ref_d_m - drive.d_m).clamp(-lead, lead)
 
         v0 = torch.full_like(speed, cfg.desired_speed_mps)
         to_finish_m = sc.bank.length_m[drive.road_idx] - cfg.end_margin_m - drive.s_m

@@ -81,3 +81,35 @@ def test_expert_restarts_where_the_car_is_two_lanes_from_its_chosen_lane():
     step_m = expert.p.lateral_speed_mps * cfg.dt_s
     assert ((expert.lane_cmd - lane).abs() <= 1).all()
     assert ((expert.ref_d_m - env.drive_state.d_m).abs() <= step_m + 1e-6).all()
+
+
+def test_a_driver_that_does_not_follow_is_labelled_toward_a_reference_at_the_lead_bound():
+    """A labelled driver (DAgger) holds the wheel straight on a straight, empty road while the expert
+    changes to the target lane: its reference stops ``max_reference_lead_m`` = L from the car, so the
+    label stays pure pursuit's toward a point L to the side at the lookahead l = l0 + t_l v,
+    atan(wheelbase 2 L / (l^2 + L^2)) / max_steer, instead of growing toward full lock as the
+    reference runs on to the lane's centre 3.75 m or more away."""
+    env = make_env(
+        "lane_change",
+        batch_size=4,
+        seed=1,
+        road_bank_size=1,
+        road_shapes=["straight"],
+        traffic={"car_count": [0, 0], "obstacle_count": [0, 0]},
+        action_layout="throttle_brake",
+        vehicle_params={"max_steer_rad": 0.1},
+    )
+    expert = LaneExpert(env)
+    lead = expert.p.max_reference_lead_m
+    assert lead is not None
+    td = env.reset()
+    for _ in range(60):  # 3 s: the reference, at 1.2 m/s, is L = 1.5 m from the car after 1.25 s
+        speed = env.drive_state.vehicle.vx_mps.clone()
+        label = expert(td)
+        td = env.step(td.set("action", torch.stack([torch.zeros(4), label[:, 1]], -1)))["next"]
+    side = torch.sign(expert.ref_d_m - env.drive_state.d_m)
+    torch.testing.assert_close((expert.ref_d_m - env.drive_state.d_m).abs(), torch.full((4,), lead))
+    p, params = expert.p, env.scenario.params
+    ahead = p.lookahead_m + p.lookahead_time_s * speed
+    bound = torch.atan(params.wheelbase_m * 2 * lead / (ahead**2 + lead**2)) / params.max_steer_rad
+    torch.testing.assert_close(label[:, 0], side * bound, atol=2e-3, rtol=0)
