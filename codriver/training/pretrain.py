@@ -17,6 +17,7 @@ family's deterministic actor and the negative log-likelihood for PPO's TanhNorma
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from typing import Any, Iterator
@@ -114,18 +115,20 @@ def pretrain_actor(
     lr: float,
     lr_end: float | None = None,
     max_grad_norm: float | None = None,
+    loss_function: str | None = None,
 ) -> list[float]:
     """Fit ``actor`` to ``demos`` ([N] observation, action; observations already normalised) by
     ``epochs`` passes of Adam steps on ``BCLoss``, the learning rate falling from ``lr`` to ``lr_end``
     on a cosine over the fit's steps (Loshchilov and Hutter, SGDR, eq. 5, one period) or constant when
-    ``lr_end`` is None; returns the mean loss of each pass."""
+    ``lr_end`` is None; returns the mean loss of each pass. ``loss_function`` (``BCLoss``'s) replaces the
+    likelihood; a stochastic actor's prediction is then its deterministic action."""
     if epochs < 1:
         raise ValueError(f"algo.pretrain.epochs must be >= 1, got {epochs}")
     if demos.numel() < 1:
         raise ValueError("algo.pretrain: the demonstration set is empty")
     if lr_end is not None and not 0.0 <= lr_end <= lr:
         raise ValueError(f"algo.pretrain.lr_end must lie in [0, algo.pretrain.lr = {lr}], got {lr_end}")
-    loss = BCLoss(actor)
+    loss = BCLoss(actor, loss_function=loss_function)
     optimizer = torch.optim.Adam(loss.param_groups()["loss_bc"], lr=lr)
     device = demos.get(ACTION).device
     size = min(batch_size, demos.numel())
@@ -133,7 +136,8 @@ def pretrain_actor(
     minibatches.extend(demos)
     steps = epochs * (demos.numel() // size)  # the buffer's passes drop a short last minibatch
     schedule = None if lr_end is None else torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, steps, eta_min=lr_end)
-    return [bc_epoch(loss, optimizer, minibatches, max_grad_norm, schedule) for _ in range(epochs)]
+    with contextlib.nullcontext() if loss_function is None else set_exploration_type(ExplorationType.DETERMINISTIC):
+        return [bc_epoch(loss, optimizer, minibatches, max_grad_norm, schedule) for _ in range(epochs)]
 
 
 def expert_labelled_rollout(env, actor, expert, frames: int) -> TensorDict:
@@ -159,7 +163,13 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)
     demos = trainer.standardised_demonstrations(demos)
-    fit = dict(batch_size=cfg.batch_size, lr=cfg.lr, lr_end=cfg.lr_end, max_grad_norm=cfg.max_grad_norm)
+    fit = dict(
+        batch_size=cfg.batch_size,
+        lr=cfg.lr,
+        lr_end=cfg.lr_end,
+        max_grad_norm=cfg.max_grad_norm,
+        loss_function=cfg.loss_function,
+    )
     losses = pretrain_actor(trainer.actor, demos, epochs=cfg.epochs, **fit)
     log.info("pre-initialised the actor on %d demonstration frames: BC loss %.4f", demos.numel(), losses[-1])
     if dagger.rounds == 0:

@@ -85,6 +85,9 @@ class ActorPretrainSchema:
     epochs: int = 20
     batch_size: int = 256
     lr: float = 1e-3
+    loss_function: Optional[str] = None
+    """None: the likelihood or squared error above; "l2" fits a TanhNormal actor's deterministic action
+    tanh(loc) by squared error instead (its scale keeps its initial value); any ``BCLoss`` loss_function."""
     lr_end: Optional[float] = None
     """The learning rate falls from ``lr`` to this on a cosine over each fit (the first and every DAgger
     round's); None: constant."""

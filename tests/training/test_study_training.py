@@ -108,6 +108,26 @@ def test_pretrain_fits_a_linear_expert_and_rejects_no_epochs():
         raise AssertionError("epochs=0 must be rejected")
 
 
+def test_pretrain_by_squared_error_fits_the_ppo_actors_deterministic_action_and_leaves_its_scale():
+    """``loss_function="l2"`` on a TanhNormal actor: the squared error of tanh(loc) to a tanh-linear
+    expert falls under 1e-3, and the state-independent scale is not trained."""
+    from torchrl.data import Bounded
+
+    from codriver.networks import NetworkSpec
+
+    obs = torch.randn(512, 3, generator=torch.Generator().manual_seed(0))
+    demos = TensorDict({OBSERVATION: obs, "action": torch.tanh(obs @ torch.tensor([[0.5], [-0.3], [0.2]]))}, [512])
+    torch.manual_seed(0)
+    actor, _ = NetworkSpec(log_std_init=-1.0).ppo_actor_critic(3, Bounded(-torch.ones(1), torch.ones(1), shape=(1,)))
+    scale_before = [p.detach().clone() for n, p in actor.named_parameters() if "scale" in n]
+    assert scale_before
+    pretrain_actor(actor, demos, epochs=60, batch_size=64, lr=3e-3, loss_function="l2")
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert _mse_to(actor, demos) < 1e-3
+    scale_after = [p.detach() for n, p in actor.named_parameters() if "scale" in n]
+    assert all(torch.equal(a, b) for a, b in zip(scale_before, scale_after))
+
+
 def test_pretrain_learning_rate_falls_on_a_cosine_to_lr_end(monkeypatch):
     """SGDR eq. 5 over one period: step t of T uses lr_end + (lr - lr_end) (1 + cos(pi t / T)) / 2, with
     T = epochs x floor(N / batch) (500 frames in minibatches of 64: 7 a pass, the short eighth dropped)."""
