@@ -23,6 +23,9 @@ algo:
     epochs: 20
     batch_size: 1024
     lr_end: 0.0
+    # The clone is driven by its deterministic action, tanh(loc): fitted to the labels by squared error
+    # it reached the end in 0.87 of 256 held-out episodes, by the likelihood 0.76 (docs/results.md).
+    loss_function: l2
     demonstrations:
       frames: 262_144
       noise_std: 0.3
@@ -48,7 +51,9 @@ algo:
     # rests when braking or at full throttle; the Gaussian's entropy does not pull it back.
     entropy_estimate: gaussian
 network:
-  log_std_init: -1.0  # std 0.37, as network=fast
+  # The squared-error fit leaves the scale where it starts. PPO from the clone at std 0.37 took it from
+  # 0.84 to 0.66 in 30 minutes (its noisy rollouts collide); at 0.08 it stayed at 0.80-0.88.
+  log_std_init: -2.5
 obs_norm:
   # Fitted on 64 random-action steps from the start, where all five nearest-vehicle rows are
   # present and "distance" (the fraction of the road driven) is under 0.1: a std floor of 1e-3
