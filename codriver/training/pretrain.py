@@ -85,6 +85,10 @@ class PretrainTrainer(Trainer):
         return self.bc.update(self.frames)
 
 
+REGRESSION_LOSSES = ("l1", "l2", "mse", "smooth_l1")
+"""``algo.pretrain.loss_function`` values besides None: TorchRL ``BCLoss``'s losses for continuous actions."""
+
+
 def bc_epoch(
     loss: BCLoss, optimizer: torch.optim.Optimizer, minibatches, max_grad_norm: float | None, schedule=None
 ) -> float:
@@ -159,6 +163,10 @@ def pre_initialise_actor(trainer: Trainer) -> None:
     dagger = cfg.dagger
     if dagger.rounds < 0 or (dagger.rounds > 0 and (dagger.frames < 1 or dagger.epochs < 1)):
         raise ValueError(f"algo.pretrain.dagger: needs rounds >= 0, frames >= 1 and epochs >= 1, got {dict(dagger)}")
+    if cfg.loss_function is not None and cfg.loss_function not in REGRESSION_LOSSES:
+        raise ValueError(
+            f"algo.pretrain.loss_function must be null or one of {REGRESSION_LOSSES}, got {cfg.loss_function!r}"
+        )
     seed = derived_seed(trainer.cfg.seed, "demonstrations")
     recorder = trainer.base_env(train=True, seed=seed)
     demos = demonstration_set(cfg.demonstrations, recorder, trainer.run_dir, trainer.cfg.env.scenario, seed=seed)

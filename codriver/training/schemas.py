@@ -87,7 +87,7 @@ class ActorPretrainSchema:
     lr: float = 1e-3
     loss_function: Optional[str] = None
     """None: the likelihood or squared error above; "l2" fits a TanhNormal actor's deterministic action
-    tanh(loc) by squared error instead (its scale keeps its initial value); any ``BCLoss`` loss_function."""
+    tanh(loc) by squared error instead (its scale keeps its initial value); also "l1", "mse", "smooth_l1"."""
     lr_end: Optional[float] = None
     """The learning rate falls from ``lr`` to this on a cosine over each fit (the first and every DAgger
     round's); None: constant."""

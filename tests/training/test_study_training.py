@@ -128,6 +128,11 @@ def test_pretrain_by_squared_error_fits_the_ppo_actors_deterministic_action_and_
     assert all(torch.equal(a, b) for a, b in zip(scale_before, scale_after))
 
 
+def test_an_unknown_pretrain_loss_function_is_refused_naming_the_key(tmp_path):
+    with pytest.raises(ValueError, match=r"algo.pretrain.loss_function must be null or one of .*got 'l3'"):
+        _trainer(tmp_path, "algo=ppo", "algo.pretrain.enabled=true", "algo.pretrain.loss_function=l3")
+
+
 def test_pretrain_learning_rate_falls_on_a_cosine_to_lr_end(monkeypatch):
     """SGDR eq. 5 over one period: step t of T uses lr_end + (lr - lr_end) (1 + cos(pi t / T)) / 2, with
     T = epochs x floor(N / batch) (500 frames in minibatches of 64: 7 a pass, the short eighth dropped)."""
