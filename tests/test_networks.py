@@ -183,17 +183,17 @@ def test_bfloat16_networks_load_the_fp32_state_dict_and_agree_within_bf16_resolu
 
 def _layer_output_dtypes(module, td, kind=nn.Linear) -> list[torch.dtype]:
     """The output dtype of each ``kind`` layer of ``module`` in order, over one forward and backward pass."""
-    linears = [m for m in module.modules() if isinstance(m, kind)]
+    layers = [m for m in module.modules() if isinstance(m, kind)]
     dtypes = {}
 
     def record(layer, inputs, output):
-        dtypes[linears.index(layer)] = output.dtype
+        dtypes[layers.index(layer)] = output.dtype
 
-    hooks = [m.register_forward_hook(record) for m in linears]
+    hooks = [m.register_forward_hook(record) for m in layers]
     _outputs(module, td).square().mean().backward()
     for hook in hooks:
         hook.remove()
-    return [dtypes[j] for j in range(len(linears))]
+    return [dtypes[j] for j in range(len(layers))]
 
 
 def test_bfloat16_hidden_layers_run_in_bf16_the_last_linear_in_fp32_and_gradients_stay_fp32():
