@@ -163,6 +163,9 @@ class MultiLaneConfig(ScenarioConfig):
     """Rows of the K-nearest-vehicles part of the observation (highway-env's Kinematics: 5)."""
     gap_range_m: float = 200.0
     """Gaps and times to collision are reported up to this (m; s at 1 m/s closing speed)."""
+    observe_lane_speeds: bool = False
+    """Add the observation's ``lane_speeds`` part: the speeds of the nearest vehicles ahead and behind
+    in the lanes right of, at and left of the ego car, relative to its own."""
     road_preview_m: List[float] = field(default_factory=list)
     """Distances ahead along the road (m) at which the observation's ``road_preview`` part gives the
     road centre line's lateral position in the ego frame, as a camera sees the lanes bend; empty: no

@@ -112,6 +112,22 @@ def test_overtake_test1_places_three_parked_cars_right_left_right():
     assert (traffic.kind[:, :3] == KIND_STOPPED_CAR).all() and (traffic.speed_mps[:, :3] == 0).all()
 
 
+def test_lane_speeds_are_the_parked_cars_speeds_relative_to_the_ego_car():
+    """Overtake's test1 layout: parked cars 80 m ahead in the ego car's (right) lane and 160 m ahead in the
+    left lane, nobody behind: the ``lane_speeds`` part reads (0 - v) / 30 m/s for the two lanes ahead
+    and 0 for the missing lane on the right and for every lane behind."""
+    env = make_env("overtake", batch_size=2, layout="test1", observe_lane_speeds=True, **SMALL)
+    td = env.reset()
+    assert (td["info", "lane"] == 0).all()
+    speeds = td["observation"][:, env.scenario.observation_layout()["lane_speeds"]]
+    ego_speed = env.drive_state.vehicle.vx_mps
+    closing = -ego_speed / 30.0
+    zero = torch.zeros_like(closing)
+    expected = torch.stack([zero, closing, closing, zero, zero, zero], -1)
+    torch.testing.assert_close(speeds, expected)
+    assert (ego_speed > 0).all()
+
+
 def test_overtake_layouts_use_their_obstacle_kinds():
     kinds = {}
     for layout in LAYOUTS:

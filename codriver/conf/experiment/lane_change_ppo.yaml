@@ -9,6 +9,9 @@ env:
   # two pedals that is half throttle and half brake, which stops the car within seconds; PPO then
   # learns to stand still, where nothing can happen. The one pedal's middle is coasting.
   action_layout: throttle_brake
+  # The expert's lane choices weigh the speeds of the vehicles ahead and behind in each lane; observed,
+  # they took the clone from 0.86 to 0.93 of held-out episodes reaching the end (docs/results.md).
+  observe_lane_speeds: true
   vehicle_params:
     # The road car's +-0.6 rad at steer = +-1 puts a lane change at 25 m/s (about 0.008 rad) at 1 % of
     # the action range, below the policy's exploration noise and its cloning error. +-0.1 rad still

@@ -15,6 +15,9 @@ Observation (``observation_parts``), in order:
 - ``lane``: lane index / max(n_lanes - 1, 1), the offset from the lane centre / lane width, the
   offset to the target lane's centre / lane width, and for the lanes right of, at and left of the
   ego car the bumper gaps ahead and behind / ``gap_range_m`` (0 where that lane does not exist);
+- ``lane_speeds`` (when ``observe_lane_speeds``): for the same lanes, the speeds of the nearest vehicles
+  ahead and behind relative to the ego car's / ``SPEED_SCALE_MPS`` (0 where there is none within
+  ``gap_range_m``), what a lane's worth to the expert and the safety of entering it depend on;
 - ``road_preview`` (when ``road_preview_m`` names distances): the road centre line's lateral position
   in the ego frame at each distance ahead (``sensing.road_preview``) / ``lane_width_m``;
 - ``occupancy`` (when ``occupancy_grid`` is [rows, cols]): the vehicles' bird's-eye occupancy grid in
@@ -41,6 +44,7 @@ from codriver.envs.roads import HELDOUT_SEED_OFFSET, RoadBank
 from codriver.envs.scenarios.base import DriveState, Scenario, StepResult
 from codriver.envs.scenarios.sensing import (
     KINEMATICS_FEATURES,
+    SPEED_SCALE_MPS,
     box_lidar,
     lane_gaps,
     nearest_vehicles_features,
@@ -68,6 +72,7 @@ LANE_FEATURES = (
     "gap_behind",
     "gap_behind_left",
 )
+LANE_SPEED_FEATURES = tuple(f"speed_{where}{side}" for where in ("ahead", "behind") for side in ("_right", "", "_left"))
 
 
 @tensorclass
@@ -133,6 +138,7 @@ class MultiLaneScenario(Scenario):
             ("vehicle_state", list(VEHICLE_STATE_NAMES)),
             ("vehicles", vehicles),
             ("lane", list(LANE_FEATURES)),
+            *([("lane_speeds", list(LANE_SPEED_FEATURES))] if self.cfg.observe_lane_speeds else []),
             *([("road_preview", preview)] if preview else []),
             *([("occupancy", grid)] if grid else []),
         ]
@@ -277,6 +283,8 @@ class MultiLaneScenario(Scenario):
         )
         facts = self.lane_facts(drive, traffic)
         parts += [self.vehicle_state(drive), near.flatten(1), self.lane_features(drive, task, facts)]
+        if cfg.observe_lane_speeds:
+            parts.append(self.lane_speed_features(drive, facts))
         if len(self.preview_m):
             ahead = road_preview(self.bank, drive.road_idx, drive.s_m, car.x_m, car.y_m, car.yaw_rad, self.preview_m)
             parts.append(ahead / cfg.lane_width_m)
@@ -303,6 +311,24 @@ class MultiLaneScenario(Scenario):
                 exists = (neighbour >= 0) & (neighbour < cfg.n_lanes)
                 gap = gaps.gather(1, neighbour.clamp(0, cfg.n_lanes - 1)[:, None]).squeeze(1)
                 columns.append(torch.where(exists, gap / cfg.gap_range_m, 0.0))
+        return torch.stack(columns, -1)
+
+    def lane_speed_features(self, drive: DriveState, facts: dict) -> torch.Tensor:
+        """[B, 6] the ``lane_speeds`` part (``LANE_SPEED_FEATURES``): (v_vehicle - v_ego) / ``SPEED_SCALE_MPS``
+        of the nearest vehicle ahead and behind in the lanes right of, at and left of the ego car, 0 where
+        there is none or no such lane."""
+        cfg = self.cfg
+        own_speed = self.ego(drive).speed_mps
+        lane = facts["lane"]
+        columns = []
+        for where in ("ahead", "behind"):
+            gaps, speeds = facts[f"gaps_{where}"], facts["lead_speed" if where == "ahead" else "follower_speed"]
+            for side in (-1, 0, 1):
+                neighbour = lane + side
+                at = neighbour.clamp(0, cfg.n_lanes - 1)[:, None]
+                seen = (neighbour >= 0) & (neighbour < cfg.n_lanes) & (gaps.gather(1, at).squeeze(1) < cfg.gap_range_m)
+                relative = (speeds.gather(1, at).squeeze(1) - own_speed) / SPEED_SCALE_MPS
+                columns.append(torch.where(seen, relative, 0.0))
         return torch.stack(columns, -1)
 
     def info(self, drive: DriveState, task: LaneTaskState, facts: dict | None = None) -> dict:
