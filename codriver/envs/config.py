@@ -163,11 +163,6 @@ class MultiLaneConfig(ScenarioConfig):
     """Rows of the K-nearest-vehicles part of the observation (highway-env's Kinematics: 5)."""
     gap_range_m: float = 200.0
     """Gaps and times to collision are reported up to this (m; s at 1 m/s closing speed)."""
-    steer_lateral_accel_mps2: Optional[float] = None
-    """steer = +-1 turns the road wheels to the angle that holds this lateral acceleration in a steady
-    turn of the kinematic bicycle at the car's speed, a = v^2 tan(delta) / wheelbase, at most
-    ``max_steer_rad`` (speed-sensitive steering: full lock when slow, a fine range when fast); None:
-    ``max_steer_rad`` at every speed."""
     observe_lane_speeds: bool = False
     """Add the observation's ``lane_speeds`` part: the speeds of the nearest vehicles ahead and behind
     in the lanes right of, at and left of the ego car, relative to its own."""
@@ -329,7 +324,6 @@ def _validate_multi_lane(cfg: MultiLaneConfig) -> None:
         raise ValueError(f"road_shapes must be a non-empty subset of {list(ROAD_SHAPES)}, got {list(cfg.road_shapes)}")
     _check_min_max(cfg, "road_radius_m", "min > 0", lambda lo, hi: lo > 0)
     positive = ["ego_length_m", "ego_width_m", "gap_range_m", "desired_speed_mps", "end_margin_m"]
-    positive += [] if cfg.steer_lateral_accel_mps2 is None else ["steer_lateral_accel_mps2"]
     positive += ["headway_gap_m"] if isinstance(cfg, OvertakeConfig) else []
     positive += ["near_collision_m"] if isinstance(cfg, LaneChangeConfig) else []
     for name in positive:

@@ -222,7 +222,7 @@ class LaneExpert:
         return torch.where(settled & ~start & (wanted_gain > 0), wanted, lane)
 
     def controls(self):
-        """(steer, throttle, brake) [B], the action's controls for the env's current state."""
+        """(steer_cmd, throttle, brake) [B] for the env's current state."""
         env, p = self.env, self.p
         sc, drive, task = env.scenario, env.drive_state, env.task_state
         cfg, car = sc.cfg, drive.vehicle
@@ -271,7 +271,7 @@ class LaneExpert:
         c, s = torch.cos(car.yaw_rad), torch.sin(car.yaw_rad)
         ahead, left = c * dx + s * dy, c * dy - s * dx
         curvature = 2.0 * left / (ahead * ahead + left * left).clamp_min(1e-6)
-        steer = sc.steer_action(drive, torch.atan(sc.params.wheelbase_m * curvature) / sc.params.max_steer_rad)
+        steer = (torch.atan(sc.params.wheelbase_m * curvature) / sc.params.max_steer_rad).clamp(-1.0, 1.0)
         return steer, throttle, brake
 
     def state_dict(self) -> dict[str, torch.Tensor]:

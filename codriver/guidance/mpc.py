@@ -415,12 +415,12 @@ class GuidedController(TensorDictModuleBase):
         return plan[:, 0, 0], plan[:, 0, 1]
 
     def controls(self):
-        """(steer, throttle, brake) [B], the action's controls for the env's current state."""
+        """(steer_cmd, throttle, brake) [B] for the env's current state."""
         accel, steer = self.solve()
         cfg = self.cfg
         throttle = (accel / cfg.accel_per_throttle_mps2).clamp(0.0, 1.0)
         brake = (-accel / cfg.decel_per_brake_mps2).clamp(0.0, 1.0)
-        return self.env.scenario.steer_action(self.env.drive_state, steer / self.max_steer_rad), throttle, brake
+        return (steer / self.max_steer_rad).clamp(-1.0, 1.0), throttle, brake
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         steer, throttle, brake = self.controls()

@@ -128,40 +128,6 @@ def test_lane_speeds_are_the_parked_cars_speeds_relative_to_the_ego_car():
     assert (ego_speed > 0).all()
 
 
-def _steering_on_an_empty_straight(speed_mps: float, steer: float, steps: int):
-    env = _straight(
-        "lane_change",
-        batch_size=2,
-        start_speed_mps=speed_mps,
-        steer_lateral_accel_mps2=8.0,
-        traffic={"car_count": [0, 0], "obstacle_count": [0, 0]},
-    )
-    td = env.reset()
-    speeds = []
-    for _ in range(steps):
-        speeds.append(env.drive_state.vehicle.vx_mps.clone())
-        td = env.step(td.set("action", torch.tensor([[steer, 0.0, 0.0]] * 2)))["next"]
-    return env, speeds[-1]
-
-
-def test_speed_sensitive_steering_turns_the_wheels_to_the_angle_of_the_lateral_acceleration():
-    """``steer_lateral_accel_mps2`` a = 8: at 20 m/s half the action turns the road wheels to half the
-    angle of a steady 8 m/s^2 turn, atan(wheelbase a / v^2) / 2 (0.026 rad, inside one step of the
-    rate limit); at 3 m/s that angle (1.2 rad) is beyond the road car's 0.6 rad, so full action is full
-    lock. ``steer_action`` inverts ``steer_command``."""
-    env, speed = _steering_on_an_empty_straight(20.0, 0.5, 1)
-    params = env.scenario.params
-    expected = 0.5 * torch.atan(params.wheelbase_m * 8.0 / speed**2)
-    torch.testing.assert_close(env.drive_state.vehicle.steer_rad, expected)
-    steer = torch.tensor([0.3, -1.0])
-    drive = env.drive_state
-    torch.testing.assert_close(env.scenario.steer_action(drive, env.scenario.steer_command(drive, steer)), steer)
-
-    env, speed = _steering_on_an_empty_straight(3.0, 1.0, 20)  # 1 s: the wheels turn at 0.8 rad/s
-    assert (speed < 5.0).all()
-    torch.testing.assert_close(env.drive_state.vehicle.steer_rad, torch.full((2,), float(params.max_steer_rad)))
-
-
 def test_overtake_layouts_use_their_obstacle_kinds():
     kinds = {}
     for layout in LAYOUTS:

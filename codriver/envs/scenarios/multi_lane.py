@@ -349,22 +349,6 @@ class MultiLaneScenario(Scenario):
             "outcome": outcome,
         }
 
-    def steer_range(self, drive: DriveState) -> torch.Tensor:
-        """[B] the fraction of ``max_steer_rad`` that steer = +-1 asks for at the car's speed v:
-        atan(wheelbase a / v^2) / max_steer_rad at most 1, a = ``steer_lateral_accel_mps2`` (config)."""
-        v_sq = drive.vehicle.vx_mps.square().clamp(min=1e-6)
-        angle = torch.atan(self.params.wheelbase_m * self.cfg.steer_lateral_accel_mps2 / v_sq)
-        return (angle / self.params.max_steer_rad).clamp(max=1.0)
-
-    def steer_command(self, drive: DriveState, steer: torch.Tensor) -> torch.Tensor:
-        """[B] the vehicle's steer_cmd (a fraction of ``max_steer_rad``) for an action's steer."""
-        return steer if self.cfg.steer_lateral_accel_mps2 is None else steer * self.steer_range(drive)
-
-    def steer_action(self, drive: DriveState, steer_cmd: torch.Tensor) -> torch.Tensor:
-        """[B] the action's steer in [-1, 1] nearest to a steer_cmd (``steer_command``'s inverse)."""
-        steer = steer_cmd if self.cfg.steer_lateral_accel_mps2 is None else steer_cmd / self.steer_range(drive)
-        return steer.clamp(-1.0, 1.0)
-
     def step(self, drive: DriveState, task: LaneTaskState, raw_action: torch.Tensor):
         cfg = self.cfg
         action = self.clip_action(raw_action)
@@ -382,7 +366,6 @@ class MultiLaneScenario(Scenario):
             cfg.traffic.min_decision_speed_mps,
         )
         steer, throttle, brake = self.controls(action)
-        steer = self.steer_command(drive, steer)
         new = self.drive(drive, steer, throttle, brake)
         collision = self.collides(new, traffic)
         off_road = self.off_road(new) & ~collision
