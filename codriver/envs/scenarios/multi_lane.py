@@ -75,6 +75,14 @@ LANE_FEATURES = (
 LANE_SPEED_FEATURES = tuple(f"speed_{where}{side}" for where in ("ahead", "behind") for side in ("_right", "", "_left"))
 
 
+def lanes_beside(per_lane: torch.Tensor, lane: torch.Tensor):
+    """(values, exists) [B, 3]: a per-lane quantity [B, L] in the lanes right of, at and left of ``lane``
+    [B], and whether each of those lanes exists (values there are the nearest lane's)."""
+    n_lanes = per_lane.shape[1]
+    beside = lane[:, None] + torch.tensor([-1, 0, 1], device=lane.device)
+    return per_lane.gather(1, beside.clamp(0, n_lanes - 1)), (beside >= 0) & (beside < n_lanes)
+
+
 @tensorclass
 class LaneTaskState:
     """The traffic scenarios' own state per env slot."""
@@ -306,30 +314,22 @@ class MultiLaneScenario(Scenario):
             (target_d - drive.d_m) / cfg.lane_width_m,
         ]
         for gaps in (facts["gaps_ahead"], facts["gaps_behind"]):
-            for side in (-1, 0, 1):
-                neighbour = lane + side
-                exists = (neighbour >= 0) & (neighbour < cfg.n_lanes)
-                gap = gaps.gather(1, neighbour.clamp(0, cfg.n_lanes - 1)[:, None]).squeeze(1)
-                columns.append(torch.where(exists, gap / cfg.gap_range_m, 0.0))
+            gap, exists = lanes_beside(gaps, lane)
+            columns += list(torch.where(exists, gap / cfg.gap_range_m, 0.0).unbind(-1))
         return torch.stack(columns, -1)
 
     def lane_speed_features(self, drive: DriveState, facts: dict) -> torch.Tensor:
         """[B, 6] the ``lane_speeds`` part (``LANE_SPEED_FEATURES``): (v_vehicle - v_ego) / ``SPEED_SCALE_MPS``
         of the nearest vehicle ahead and behind in the lanes right of, at and left of the ego car, 0 where
         there is none or no such lane."""
-        cfg = self.cfg
-        own_speed = self.ego(drive).speed_mps
-        lane = facts["lane"]
+        own_speed, lane = self.ego(drive).speed_mps[:, None], facts["lane"]
         columns = []
-        for where in ("ahead", "behind"):
-            gaps, speeds = facts[f"gaps_{where}"], facts["lead_speed" if where == "ahead" else "follower_speed"]
-            for side in (-1, 0, 1):
-                neighbour = lane + side
-                at = neighbour.clamp(0, cfg.n_lanes - 1)[:, None]
-                seen = (neighbour >= 0) & (neighbour < cfg.n_lanes) & (gaps.gather(1, at).squeeze(1) < cfg.gap_range_m)
-                relative = (speeds.gather(1, at).squeeze(1) - own_speed) / SPEED_SCALE_MPS
-                columns.append(torch.where(seen, relative, 0.0))
-        return torch.stack(columns, -1)
+        for where, whose in (("ahead", "lead_speed"), ("behind", "follower_speed")):
+            gap, exists = lanes_beside(facts[f"gaps_{where}"], lane)
+            speed, _ = lanes_beside(facts[whose], lane)
+            seen = exists & (gap < self.cfg.gap_range_m)
+            columns.append(torch.where(seen, (speed - own_speed) / SPEED_SCALE_MPS, 0.0))
+        return torch.cat(columns, -1)
 
     def info(self, drive: DriveState, task: LaneTaskState, facts: dict | None = None) -> dict:
         """The step's facts (module docstring); ``facts``: ``lane_facts(drive, task.traffic)`` if already at hand."""
